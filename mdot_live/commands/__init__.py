@@ -1,0 +1,1 @@
+"""Subcommands of ``mdot``: one module per area, each with ``register(subparsers)``."""
