@@ -1,0 +1,135 @@
+"""The evaluation pipeline end to end on tiny synthetic dances and a fake generator."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from mdot_live import rotations as R
+from mdot_live.motion import Motion
+from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS
+from training import evaluate as E
+from training import style_classifier as SC
+
+FPS = 25.0
+STYLE_PERIOD_S = {"waltz": 0.70, "tango": 0.55, "cha-cha": 0.48, "rumba": 0.62}
+STYLE_ARM = {"waltz": (0.4, 0.0), "tango": (0.1, 1.0), "cha-cha": (1.2, 0.3), "rumba": (0.7, -0.8)}
+
+
+def dance_on_beats(beats_s: np.ndarray, style: str, *, shift: float = 0.0, seed: int = 0) -> Motion:
+    """A dance driven by a progress variable that pauses on every beat (+ ``shift`` of a beat):
+    the mean joint speed has its minima there. Style sets the arm pattern."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(beats_s[-1] * FPS)) / FPS
+    period = np.interp(t, beats_s[1:], np.diff(beats_s))
+    phase = np.interp(t, beats_s, np.arange(len(beats_s))) - shift
+    rate = 1.0 - np.cos(2 * np.pi * phase)
+    u = np.cumsum(rate / FPS / period)
+    amp, bend = STYLE_ARM[style]
+    rot = np.broadcast_to(np.eye(3), (len(t), NUM_JOINTS, 3, 3)).copy()
+    w = 2 * np.pi * (0.5 + 0.1 * rng.random())
+    for j, sign in ((JOINT_INDEX["left_shoulder"], 1), (JOINT_INDEX["right_shoulder"], -1)):
+        rot[:, j] = R.axis_angle_to_matrix(np.stack([np.zeros_like(u), sign * amp * np.sin(w * u),
+                                                     0.3 * bend * np.cos(w * u)], -1))
+    for j in (JOINT_INDEX["left_knee"], JOINT_INDEX["right_knee"]):
+        rot[:, j] = R.axis_angle_to_matrix(np.stack([0.3 + 0.2 * np.sin(w * u), 0 * u, 0 * u], -1))
+    trans = np.stack([0.4 * u, 0.9 + 0 * u, 0.1 * np.sin(0.5 * u)], -1)
+    return Motion(rot, trans, FPS)
+
+
+def beats_for(style: str, duration_s: float, start_s: float = 0.3) -> np.ndarray:
+    return np.arange(start_s, duration_s, STYLE_PERIOD_S[style])
+
+
+def make_sequences(n_per_style: int, duration_s: float, seed: int) -> list[E.EvalSequence]:
+    seqs = []
+    for k, style in enumerate(STYLE_PERIOD_S):
+        for i in range(n_per_style):
+            beats = beats_for(style, duration_s)
+            motion = dance_on_beats(beats, style, seed=seed + 10 * k + i)
+            music = np.zeros((len(beats) - 1, 10, 4), np.float32)
+            seqs.append(E.EvalSequence(f"{style}_{seed}_{i}", style, beats, music, np.diff(beats), 0, motion))
+    return seqs
+
+
+def fake_generator(shift: float):
+    def generate(music, durations, style, seed):
+        beats = np.concatenate([[0.0], np.cumsum(durations)])
+        return dance_on_beats(beats, style, shift=shift, seed=100 + seed)
+    return generate
+
+
+@pytest.fixture(scope="module")
+def tiny_classifier():
+    torch.manual_seed(0)
+    seqs = make_sequences(2, 14.0, seed=1)
+    data = [(E.M.joint_positions(s.motion), s.style) for s in seqs]
+    return SC.train_style_classifier(data, steps=100, batch_size=8, seed=0,
+                                     config=SC.ClassifierConfig(channels=(8, 16), strides=(2, 2)))
+
+
+def test_classifier_separates_synthetic_styles_and_round_trips(tmp_path, tiny_classifier):
+    seqs = make_sequences(1, 14.0, seed=7)
+    data = [(E.M.joint_positions(s.motion), s.style) for s in seqs]
+    acc = SC.clip_accuracy(tiny_classifier, data, n_clips=8)
+    assert acc["all"] > 0.5  # chance is 0.25
+    path = SC.save_style_classifier(tmp_path / "c.pt", tiny_classifier, {"note": "test"})
+    back = SC.load_style_classifier(path)
+    clips = [d[0][:120] for d in data]
+    np.testing.assert_allclose(back.embed(clips), tiny_classifier.embed(clips), atol=1e-6)
+    assert back.meta == {"note": "test"}
+
+
+def test_classifier_load_errors_name_the_file(tmp_path):
+    from mdot_live.errors import CheckpointError
+
+    with pytest.raises(CheckpointError, match="nothere.pt"):
+        SC.load_style_classifier(tmp_path / "nothere.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="bad.pt"):
+        SC.load_style_classifier(bad)
+
+
+def test_pipeline_end_to_end(tmp_path, tiny_classifier):
+    train = make_sequences(2, 14.0, seed=1)
+    test = make_sequences(1, 14.0, seed=5)
+    test = [s for s in test if s.style != "tango"]  # a style with no test music is danced cross-style
+    reference = E.ground_truth_dances(train, "train")
+    gt = {"Ground truth": E.ground_truth_dances(test, "Ground truth")}
+    styles = list(STYLE_PERIOD_S)
+    gens = {"on beat": (fake_generator(0.0), styles), "off beat": (fake_generator(0.5), styles)}
+    new_beats = beats_for("waltz", 12.0)
+    new = [E.EvalSequence("song", None, new_beats, np.zeros((len(new_beats) - 1, 10, 4)), np.diff(new_beats))]
+    cfg = E.EvalConfig(n_seeds=3, n_fid_clips=6, n_fid_trials=3, n_diversity=4, n_multimodality=3, n_trials=3,
+                       chance_phases=8)
+    ev = E.evaluate(reference=reference, ground_truth=gt, generators=gens, test_sequences=test,
+                    classifier=tiny_classifier, new_music=new, cfg=cfg, log=lambda s: None)
+    res = ev.results
+    assert set(res) == {"Ground truth (train split)", "Ground truth", "on beat", "off beat"}
+    on, off = res["on beat"], res["off beat"]
+    assert on["beat_matching"]["all"] > 0.8
+    assert on["beat_matching_minus_chance"]["all"] > 0.4
+    assert off["beat_matching"]["all"] < off["beat_matching_chance"]["all"]
+    assert res["Ground truth"]["beat_matching"]["all"] > 0.8
+    assert "tango" in on["beat_matching"] and "tango" not in res["Ground truth"]["beat_matching"]
+    for name in ("fid", "fid_k", "fid_g"):
+        assert on[name]["all"] >= 0 and np.isfinite(on[name]["all"])
+    assert "multimodality" in on and "multimodality" not in res["Ground truth"]
+    assert on["diversity"]["all"] > 0
+    assert ev.new_music["on beat"]["beat_matching_minus_chance"]["all"] > 0.4
+    assert ev.new_music["off beat"]["beat_matching_minus_chance"]["all"] < 0.0
+
+    paths = E.write_report(ev, tmp_path / "report", sequences=test,
+                           paper_rows={"on beat": "MDOT-Net (Ours)", "Ground truth": "Ground Truth"})
+    blob = json.loads(paths["json"].read_text())
+    assert blob["results"]["on beat"]["beat_matching"]["all"] == pytest.approx(on["beat_matching"]["all"], abs=1e-6)
+    md = paths["md"].read_text()
+    for heading in ("Table 2", "Table 3", "Table 4", "standard metrics", "New music"):
+        assert heading in md
+    assert "25.6 ± 3.3" in md and "[63.2]" in md
+    assert paths["strip"].stat().st_size > 1000
+    assert (tmp_path / "report" / "bar_beat_matching.png").is_file()

@@ -1,0 +1,678 @@
+"""The evaluation pipeline: ground truth and generators on the test split, and on new music.
+
+Every figure is computed here from motions (``training.metrics``) and written by
+:func:`write_report` as ``results.json`` (method -> metric -> style), ``results.md`` (the paper's
+Tables 2-4 with the paper's own numbers beside ours, plus the field's standard metrics), bar
+charts per metric and a strip of poses at 1 s intervals per method.
+
+Protocol (stated in ``results.md`` too):
+
+- Test split from ``configs/split.yaml``; each test sequence with music gives one ground-truth
+  dance and, per generator, ``n_seeds`` dances generated from its music with its style (a style
+  with no test song is generated on every test song and marked so).
+- Generated motion: frame 0 sits on the first beat of the first segment; music beats are taken on
+  that clock. Everything is evaluated at 25 fps.
+- FID, FID_k, FID_g: clips of 100-250 frames (lengths 100, 125, ..., 250), drawn style by style,
+  against the same number of clips of the real dances of the training split (the data
+  distribution); ``n_fid_trials`` draws give mean and standard deviation.
+- Diversity: 20 clips of the same length from different music (different songs or
+  non-overlapping windows), mean pairwise distance of classifier features; multimodality: 5 dances
+  (seeds) of one style for the same music window; both averaged over 20 trials (paper 5.5).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from mdot_live.errors import DataError
+from mdot_live.motion import Motion
+from training import metrics as M
+from training.style_classifier import CLIP_FRAMES, STYLES, StyleClassifier
+
+__all__ = [
+    "Dance",
+    "EvalConfig",
+    "EvalSequence",
+    "PAPER",
+    "evaluate",
+    "generate_dances",
+    "ground_truth_dances",
+    "write_report",
+]
+
+CLIP_LENGTHS = tuple(range(CLIP_FRAMES[0], CLIP_FRAMES[1] + 1, 25))
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Sizes of the evaluation (defaults: the paper's 20 / 5 / 20 trials)."""
+
+    n_seeds: int = 5
+    n_fid_clips: int = 60          # clips per style per FID trial
+    n_fid_trials: int = 10
+    n_diversity: int = 20
+    n_multimodality: int = 5
+    n_trials: int = 20
+    chance_phases: int = 20
+    seed: int = 0
+    strip_seconds: int = 8
+
+
+@dataclass
+class EvalSequence:
+    """One piece of music to evaluate on, with its ground-truth dance when it has one.
+
+    ``beats_s`` and the ground truth share one clock (ground truth frame 0 at 0 s). The generator
+    gets ``music`` ``(N, 10, dim)`` and ``durations_s`` ``(N,)`` of the intervals starting at
+    ``beats_s[first_beat]``; its frame 0 sits there.
+    """
+
+    name: str
+    style: str | None
+    beats_s: np.ndarray
+    music: np.ndarray
+    durations_s: np.ndarray
+    first_beat: int = 0
+    motion: Motion | None = None
+
+    @property
+    def start_s(self) -> float:
+        return float(self.beats_s[self.first_beat])
+
+
+@dataclass
+class Dance:
+    """One dance to score: joint positions ``(T, 24, 3)`` at 25 fps and the music beats on its clock."""
+
+    method: str
+    sequence: str
+    style: str
+    seed: int
+    positions: np.ndarray
+    beats_s: np.ndarray | None
+    cross_style: bool = False
+    offset_s: float = 0.0  # time of frame 0 on the sequence's music clock
+
+
+    @property
+    def num_frames(self) -> int:
+        return self.positions.shape[0]
+
+
+# --------------------------------------------------------------------------- dances
+
+def ground_truth_dances(sequences: Iterable[EvalSequence], method: str) -> list[Dance]:
+    """The ground-truth dance of every sequence that has one (music beats on its own clock)."""
+    return [Dance(method, s.name, s.style, 0, M.joint_positions(s.motion), np.asarray(s.beats_s, float))
+            for s in sequences if s.motion is not None and s.style is not None]
+
+
+def generate_dances(generate: Callable[..., Motion], styles: Sequence[str], sequences: Sequence[EvalSequence],
+                    method: str, n_seeds: int, *, all_styles: bool = False) -> list[Dance]:
+    """``n_seeds`` dances per sequence from ``generate(music, durations, style, seed) -> Motion``.
+
+    Each sequence is danced in its own style; a style of ``styles`` that no sequence has is danced
+    on every sequence (``cross_style``), as is every style when ``all_styles`` (new music).
+    """
+    own = {s.style for s in sequences if s.style is not None}
+    jobs = []
+    for seq in sequences:
+        if seq.style is not None and seq.style in styles and not all_styles:
+            jobs.append((seq, seq.style, False))
+        for st in styles:
+            if all_styles or (st not in own and st != seq.style):
+                jobs.append((seq, st, not all_styles))
+    out = []
+    for seq, style, cross in jobs:
+        if len(seq.durations_s) < 2:
+            continue
+        beats = np.asarray(seq.beats_s, float)[seq.first_beat:] - seq.start_s
+        for seed in range(n_seeds):
+            motion = generate(seq.music, seq.durations_s, style, seed)
+            out.append(Dance(method, seq.name, style, seed, M.joint_positions(motion), beats, cross, seq.start_s))
+    return out
+
+
+# --------------------------------------------------------------------------- per-metric helpers
+
+def _styles_of(dances: Sequence[Dance]) -> list[str]:
+    present = {d.style for d in dances}
+    return [s for s in STYLES if s in present] + sorted(present - set(STYLES))
+
+
+def _beat_metrics(dances: Sequence[Dance], cfg: EvalConfig) -> dict[str, dict[str, float]]:
+    res: dict[str, dict[str, float]] = {k: {} for k in (
+        "beat_matching", "beat_matching_chance", "beat_matching_minus_chance", "beat_align_score",
+        "dance_beats")}
+    groups: dict[str, list[Dance]] = {s: [d for d in dances if d.style == s] for s in _styles_of(dances)}
+    groups["all"] = [d for d in dances if not d.cross_style]
+    for style, ds in groups.items():
+        bm, ch = M.BeatMatch(0, 0), M.BeatMatch(0, 0)
+        ba_sum, ba_n = 0.0, 0
+        for d in ds:
+            if d.beats_s is None or len(d.beats_s) < 2:
+                continue
+            db = M.dance_beats(d.positions)
+            bm = bm + M.beat_matching(db, d.beats_s)
+            ch = ch + M.beat_matching_chance(db, d.beats_s, n_phases=cfg.chance_phases, seed=cfg.seed)
+            db_s = M.dance_beats(d.positions, smooth_s=M.BEAT_ALIGN_SMOOTH_S)
+            if len(db_s):
+                ba_sum += M.beat_align_score(db_s, d.beats_s) * len(db_s)
+                ba_n += len(db_s)
+        if bm.total == 0:
+            continue
+        res["beat_matching"][style] = bm.ratio
+        res["beat_matching_chance"][style] = ch.ratio
+        res["beat_matching_minus_chance"][style] = bm.ratio - ch.ratio
+        res["beat_align_score"][style] = ba_sum / ba_n if ba_n else float("nan")
+        res["dance_beats"][style] = float(bm.total)
+    return res
+
+
+def _sample_clip(rng: np.random.Generator, dance: Dance, length: int) -> np.ndarray:
+    start = int(rng.integers(0, dance.num_frames - length + 1))
+    return dance.positions[start:start + length]
+
+
+def _clip_pool(dances: Sequence[Dance], style: str, n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """``n`` random clips of ``style`` (random dance, length from CLIP_LENGTHS, random start)."""
+    ds = [d for d in dances if d.style == style and d.num_frames >= CLIP_LENGTHS[0]]
+    if not ds:
+        return []
+    clips = []
+    for _ in range(n):
+        length = int(rng.choice(CLIP_LENGTHS))
+        fit = [d for d in ds if d.num_frames >= length] or ds
+        d = fit[rng.integers(len(fit))]
+        length = min(length, d.num_frames)
+        clips.append(_sample_clip(rng, d, length))
+    return clips
+
+
+@dataclass
+class _Features:
+    """Classifier, kinetic and geometric features of a clip pool, by style."""
+
+    deep: dict[str, np.ndarray] = field(default_factory=dict)
+    kinetic: dict[str, np.ndarray] = field(default_factory=dict)
+    geometric: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _pool_features(dances: Sequence[Dance], styles: Sequence[str], n: int, rng: np.random.Generator,
+                   classifier: StyleClassifier) -> _Features:
+    f = _Features()
+    for st in styles:
+        clips = _clip_pool(dances, st, n, rng)
+        if len(clips) < 2:
+            continue
+        f.deep[st] = classifier.embed(clips)
+        f.kinetic[st] = np.stack([M.kinetic_features(c) for c in clips])
+        f.geometric[st] = np.stack([M.geometric_features(c) for c in clips])
+    return f
+
+
+def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random.Generator) -> dict[str, dict[str, float]]:
+    res: dict[str, dict[str, float]] = {}
+    common = [s for s in gen.deep if s in ref.deep]
+    for name, g_all, r_all, standardise in (("fid", gen.deep, ref.deep, False),
+                                            ("fid_k", gen.kinetic, ref.kinetic, True),
+                                            ("fid_g", gen.geometric, ref.geometric, True)):
+        res[name], res[name + "_std"] = {}, {}
+        per_trial: dict[str, list[float]] = {s: [] for s in [*common, "all"]}
+        for _ in range(cfg.n_fid_trials):
+            gs, rs = [], []
+            for s in common:
+                k = min(cfg.n_fid_clips, len(g_all[s]), len(r_all[s]))
+                g = g_all[s][rng.choice(len(g_all[s]), k, replace=False)]
+                r = r_all[s][rng.choice(len(r_all[s]), k, replace=False)]
+                gs.append(g)
+                rs.append(r)
+                if standardise:
+                    r, g = M.standardize(r, g)
+                per_trial[s].append(M.frechet_distance(r, g))
+            if gs:
+                r, g = np.concatenate(rs), np.concatenate(gs)
+                if standardise:
+                    r, g = M.standardize(r, g)
+                per_trial["all"].append(M.frechet_distance(r, g))
+        for s, vals in per_trial.items():
+            if vals:
+                res[name][s] = float(np.mean(vals))
+                res[name + "_std"][s] = float(np.std(vals))
+    return res
+
+
+def _windows(dances: Sequence[Dance], length: int) -> dict[str, int]:
+    """Frames available per sequence (the shortest dance of that sequence) for windows of ``length``."""
+    avail: dict[str, int] = {}
+    for d in dances:
+        avail[d.sequence] = min(avail.get(d.sequence, d.num_frames), d.num_frames)
+    return {k: v for k, v in avail.items() if v >= length}
+
+
+def _diversity_trials(dances: Sequence[Dance], classifier: StyleClassifier, cfg: EvalConfig,
+                      rng: np.random.Generator) -> list[float]:
+    """Paper 5.5 diversity: per trial, ``n_diversity`` clips from different music (distinct songs,
+    or non-overlapping windows of a song), one random dance each."""
+    vals = []
+    by_seq: dict[str, list[Dance]] = {}
+    for d in dances:
+        by_seq.setdefault(d.sequence, []).append(d)
+    for _ in range(cfg.n_trials):
+        length = int(rng.choice(CLIP_LENGTHS))
+        slots = [(name, k) for name, n in _windows(dances, length).items() for k in range(n // length)]
+        if len(slots) < 2:
+            continue
+        pick = rng.choice(len(slots), min(cfg.n_diversity, len(slots)), replace=False)
+        clips = []
+        for i in pick:
+            name, k = slots[i]
+            d = by_seq[name][rng.integers(len(by_seq[name]))]
+            clips.append(d.positions[k * length:(k + 1) * length])
+        vals.append(M.mean_pairwise_distance(classifier.embed(clips)))
+    return vals
+
+
+def _multimodality_trials(dances: Sequence[Dance], classifier: StyleClassifier, cfg: EvalConfig,
+                          rng: np.random.Generator) -> list[float]:
+    """Paper 5.5 multimodality: per trial, one music window and ``n_multimodality`` dances (seeds)."""
+    groups: dict[str, list[Dance]] = {}
+    for d in dances:
+        groups.setdefault(d.sequence, []).append(d)
+    groups = {k: v for k, v in groups.items() if len({d.seed for d in v}) >= 2}
+    if not groups:
+        return []
+    vals = []
+    names = sorted(groups)
+    for _ in range(cfg.n_trials):
+        length = int(rng.choice(CLIP_LENGTHS))
+        ok = [n for n in names if min(d.num_frames for d in groups[n]) >= length]
+        if not ok:
+            continue
+        ds = groups[ok[rng.integers(len(ok))]][: cfg.n_multimodality]
+        n_frames = min(d.num_frames for d in ds)
+        start = int(rng.integers(0, n_frames - length + 1))
+        vals.append(M.mean_pairwise_distance(classifier.embed([d.positions[start:start + length] for d in ds])))
+    return vals
+
+
+def _spread_metrics(dances: Sequence[Dance], classifier: StyleClassifier, cfg: EvalConfig,
+                    rng: np.random.Generator, *, multimodal: bool) -> dict[str, dict[str, float]]:
+    res: dict[str, dict[str, float]] = {"diversity": {}, "diversity_std": {}}
+    if multimodal:
+        res.update({"multimodality": {}, "multimodality_std": {}})
+    groups = {s: [d for d in dances if d.style == s] for s in _styles_of(dances)}
+    own = [d for d in dances if not d.cross_style]
+    for style, ds in [("all", own), *groups.items()]:
+        div = _diversity_trials([d for d in ds if d.seed == min(x.seed for x in ds)] if ds else [], classifier, cfg, rng)
+        if div:
+            res["diversity"][style], res["diversity_std"][style] = float(np.mean(div)), float(np.std(div))
+        if multimodal and style != "all":
+            mm = _multimodality_trials(ds, classifier, cfg, rng)
+            if mm:
+                res["multimodality"][style] = float(np.mean(mm))
+                res["multimodality_std"][style] = float(np.std(mm))
+    if multimodal and res["multimodality"]:
+        res["multimodality"]["all"] = float(np.mean(list(res["multimodality"].values())))
+    return res
+
+
+def _physical_metrics(dances: Sequence[Dance], data_speed: np.ndarray | None,
+                      data_accel: np.ndarray | None) -> dict[str, dict[str, object]]:
+    res: dict[str, dict[str, object]] = {k: {} for k in (
+        "foot_skating_mps", "foot_skating_ratio", "pfc", "speed_p50_mps", "speed_p95_mps", "speed_p99_mps",
+        "accel_p95_mps2", "accel_p99_mps2", "speed_p95_vs_data", "accel_p95_vs_data",
+        "speed_p95_per_joint_mps", "accel_p95_per_joint_mps2")}
+    groups = {s: [d for d in dances if d.style == s] for s in _styles_of(dances)}
+    groups["all"] = [d for d in dances if not d.cross_style]
+    for style, ds in groups.items():
+        if not ds:
+            continue
+        skates = [M.foot_skating(d.positions) for d in ds]
+        speeds = [s.contact_speed_mps for s in skates if not math.isnan(s.contact_speed_mps)]
+        ratios = [s.skating_ratio for s in skates if not math.isnan(s.skating_ratio)]
+        res["foot_skating_mps"][style] = float(np.mean(speeds)) if speeds else float("nan")
+        res["foot_skating_ratio"][style] = float(np.mean(ratios)) if ratios else float("nan")
+        res["pfc"][style] = float(np.mean([M.pfc_score(d.positions) for d in ds]))
+        sp, ac = M.speed_accel_percentiles([d.positions for d in ds], q=(50.0, 95.0, 99.0))
+        res["speed_p50_mps"][style] = float(sp[0].mean())
+        res["speed_p95_mps"][style] = float(sp[1].mean())
+        res["speed_p99_mps"][style] = float(sp[2].mean())
+        res["accel_p95_mps2"][style] = float(ac[1].mean())
+        res["accel_p99_mps2"][style] = float(ac[2].mean())
+        res["speed_p95_per_joint_mps"][style] = [round(float(x), 4) for x in sp[1]]
+        res["accel_p95_per_joint_mps2"][style] = [round(float(x), 4) for x in ac[1]]
+        if style == "all" and data_speed is not None:
+            res["speed_p95_vs_data"][style] = float(np.mean(sp[1] / np.maximum(data_speed, 1e-9)))
+            res["accel_p95_vs_data"][style] = float(np.mean(ac[1] / np.maximum(data_accel, 1e-9)))
+    return res
+
+
+# --------------------------------------------------------------------------- the whole evaluation
+
+@dataclass
+class EvalResult:
+    """Figures (method -> metric -> style -> value), the dances behind them, and provenance."""
+
+    results: dict[str, dict[str, dict[str, object]]]
+    dances: dict[str, list[Dance]]
+    info: dict
+    new_music: dict[str, dict[str, dict[str, object]]] = field(default_factory=dict)
+    new_music_dances: dict[str, list[Dance]] = field(default_factory=dict)
+
+
+def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]],
+             generators: dict[str, tuple[Callable[..., Motion], Sequence[str]]],
+             test_sequences: Sequence[EvalSequence], classifier: StyleClassifier,
+             new_music: Sequence[EvalSequence] = (), cfg: EvalConfig = EvalConfig(),
+             log: Callable[[str], None] = print) -> EvalResult:
+    """Score ground-truth dances and every generator on the test music (and on new music).
+
+    Parameters
+    ----------
+    reference : the real dances of the training split (the data distribution for FID).
+    ground_truth : method name -> ground-truth dances of the test split (e.g. raw and re-timed).
+    generators : method name -> (``generate(music, durations, style, seed) -> Motion``, styles).
+    test_sequences : test music with ground truth; ``new_music``: music without dances.
+    """
+    t0 = time.time()
+    rng = np.random.default_rng(cfg.seed)
+    styles = [s for s in STYLES if any(d.style == s for d in reference)]
+    n_pool = 2 * cfg.n_fid_clips
+    ref_feats = _pool_features(reference, styles, n_pool, rng, classifier)
+    data_speed, data_accel = M.speed_accel_percentiles([d.positions for d in reference], q=(95.0,))
+    data_speed, data_accel = data_speed[0], data_accel[0]
+    all_dances: dict[str, list[Dance]] = dict(ground_truth)
+    for name, (gen, gen_styles) in generators.items():
+        tg = time.time()
+        all_dances[name] = generate_dances(gen, gen_styles, test_sequences, name, cfg.n_seeds)
+        log(f"  generated {len(all_dances[name])} dances for {name} in {time.time() - tg:.1f} s")
+    results: dict[str, dict[str, dict[str, object]]] = {}
+    ref_self = _pool_features(reference, styles, n_pool, rng, classifier)
+    for name, dances in [("Ground truth (train split)", list(reference)), *all_dances.items()]:
+        tm = time.time()
+        is_gen = name in generators
+        res: dict[str, dict[str, object]] = {}
+        if name != "Ground truth (train split)":
+            res.update(_beat_metrics(dances, cfg))
+        feats = ref_self if name == "Ground truth (train split)" else _pool_features(
+            dances, _styles_of(dances), n_pool, rng, classifier)
+        res.update(_fid_metrics(feats, ref_feats, cfg, rng))
+        if name != "Ground truth (train split)":
+            res.update(_spread_metrics(dances, classifier, cfg, rng, multimodal=is_gen))
+        res.update(_physical_metrics(dances, data_speed, data_accel))
+        results[name] = {k: v for k, v in res.items() if v}
+        log(f"  scored {name} in {time.time() - tm:.1f} s")
+    out = EvalResult(results, all_dances, {"wall_s": 0.0})
+    if new_music:
+        for name, (gen, gen_styles) in generators.items():
+            dances = generate_dances(gen, gen_styles, new_music, name, cfg.n_seeds, all_styles=True)
+            res = _beat_metrics(dances, cfg)
+            res.update(_spread_metrics(dances, classifier, cfg, rng, multimodal=True))
+            out.new_music[name] = {k: v for k, v in res.items() if v}
+            out.new_music_dances[name] = dances
+            log(f"  new music: {name} ({len(dances)} dances)")
+    out.info["wall_s"] = round(time.time() - t0, 1)
+    return out
+
+
+# --------------------------------------------------------------------------- the report
+
+PAPER_ROWS = ("Ground Truth", "Tang et al. (2018) [27]", "Ren et al. (2020) [23]", "Huang et al. (2021) [14]",
+              "Ablation: WGAN", "Ablation: Remove GW", "MDOT-Net (Ours)")
+PAPER: dict[str, dict[str, object]] = {
+    # Table 2: FID (AGCN features), mean +- std
+    "fid": {"Tang et al. (2018) [27]": (105.5, 17.2), "Ren et al. (2020) [23]": (67.0, 9.3),
+            "Huang et al. (2021) [14]": (43.4, 7.5), "Ablation: WGAN": (49.3, 5.2),
+            "Ablation: Remove GW": (32.4, 4.8), "MDOT-Net (Ours)": (25.6, 3.3)},
+    # Table 3: diversity; multimodality rumba, cha-cha, tango, waltz, average
+    "diversity": {"Ground Truth": 63.5, "Tang et al. (2018) [27]": 18.2, "Ren et al. (2020) [23]": 35.4,
+                  "Huang et al. (2021) [14]": 34.7, "Ablation: WGAN": 41.5, "Ablation: Remove GW": 58.7,
+                  "MDOT-Net (Ours)": 60.1},
+    "multimodality": {"Tang et al. (2018) [27]": (13.2, 16.7, 14.8, 10.7, 13.9),
+                      "Ren et al. (2020) [23]": (32.1, 30.5, 27.4, 25.9, 29.0),
+                      "Huang et al. (2021) [14]": (28.9, 28.5, 31.9, 34.4, 30.9),
+                      "Ablation: WGAN": (38.9, 46.5, 33.5, 35.4, 38.6),
+                      "Ablation: Remove GW": (52.3, 55.4, 46.8, 50.7, 51.3),
+                      "MDOT-Net (Ours)": (55.6, 59.7, 49.4, 48.8, 53.4)},
+    # Table 4: beat matching (%), rumba, cha-cha, tango, waltz
+    "beat_matching": {"Ground Truth": (65.1, 68.4, 62.4, 72.3), "Tang et al. (2018) [27]": (13.7, 11.2, 14.2, 16.9),
+                      "Ren et al. (2020) [23]": (44.7, 40.2, 39.9, 50.7),
+                      "Huang et al. (2021) [14]": (52.3, 46.5, 52.6, 58.2),
+                      "Ablation: WGAN": (49.8, 49.4, 55.7, 58.8), "Ablation: Remove GW": (54.3, 60.2, 60.5, 64.3),
+                      "MDOT-Net (Ours)": (63.2, 65.4, 64.7, 73.1)},
+}
+"""The paper's own numbers (MDOT-Net, Tables 2-4), shown beside ours for reference only."""
+TABLE_STYLES = ("rumba", "cha-cha", "tango", "waltz")  # the paper's column order
+
+BAR_METRICS = ("beat_matching", "beat_matching_minus_chance", "beat_align_score", "fid", "fid_k", "fid_g",
+               "diversity", "multimodality", "pfc", "foot_skating_mps")
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return None if not np.isfinite(x) else round(float(x), 6)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def _fmt(v, digits: int = 1, scale: float = 1.0) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    return f"{v * scale:.{digits}f}"
+
+
+def _get(res: dict, metric: str, style: str = "all"):
+    return res.get(metric, {}).get(style)
+
+
+def _bar_charts(results: dict, out_dir: Path, prefix: str = "") -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    methods = list(results)
+    for metric in BAR_METRICS:
+        cols = [s for s in (*TABLE_STYLES, "all") if any(_get(results[m], metric, s) is not None for m in methods)]
+        have = [m for m in methods if any(_get(results[m], metric, s) is not None for s in cols)]
+        if not cols or not have:
+            continue
+        fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(cols), 3.6), dpi=110)
+        width = 0.8 / len(have)
+        for i, m in enumerate(have):
+            vals = [_get(results[m], metric, s) for s in cols]
+            errs = [_get(results[m], metric + "_std", s) for s in cols]
+            ys = [np.nan if v is None else v for v in vals]
+            es = [0 if e is None else e for e in errs]
+            ax.bar(np.arange(len(cols)) + (i - (len(have) - 1) / 2) * width, ys, width, yerr=es, label=m,
+                   capsize=2)
+        if metric == "beat_matching":
+            for j, s in enumerate(cols):
+                ch = [_get(results[m], "beat_matching_chance", s) for m in have]
+                ch = [c for c in ch if c is not None]
+                if ch:
+                    ax.hlines(np.mean(ch), j - 0.45, j + 0.45, colors="k", linestyles="dashed", lw=1)
+        ax.set_xticks(np.arange(len(cols)), cols)
+        ax.set_title(f"{prefix}{metric}" + (" (dashed: chance)" if metric == "beat_matching" else ""))
+        ax.axhline(0, color="k", lw=0.5)
+        ax.legend(fontsize=6, loc="best")
+        fig.tight_layout()
+        path = out_dir / f"{prefix}bar_{metric}.png"
+        fig.savefig(path)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _strip_dances(ev: EvalResult, sequences: Sequence[EvalSequence]) -> tuple[str, list[tuple[str, np.ndarray]]]:
+    """Seed-0 dance of every method on one test song (tango first, as the paper's Fig. 4)."""
+    names = {d.sequence for ds in ev.dances.values() for d in ds}
+    pick = None
+    for style in ("tango", "waltz", "rumba", "cha-cha"):
+        cands = [s for s in sequences if s.style == style and s.name in names]
+        if cands:
+            pick = cands[0].name
+            break
+    rows = []
+    for method, ds in ev.dances.items():
+        d = next((d for d in ds if d.sequence == pick and d.seed == 0 and not d.cross_style), None)
+        if d is not None:
+            rows.append((method, d))
+    return pick, rows
+
+
+def _draw_strip(rows: list[tuple[str, Dance]], path: Path, seconds: int, start_s: float) -> Path:
+    """Stick figures at 1 s intervals, one row per method, all at the same music times."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mdot_live.skeleton import PARENTS
+
+    fig, axes = plt.subplots(len(rows), seconds, figsize=(1.1 * seconds + 1.5, 1.5 * len(rows)), dpi=100,
+                             squeeze=False)
+    for r, (method, d) in enumerate(rows):
+        for c in range(seconds):
+            ax = axes[r, c]
+            ax.set_axis_off()
+            frame = int(round((start_s + c - d.offset_s) * M.EVAL_FPS))
+            if 0 <= frame < d.num_frames:
+                p = d.positions[frame] - d.positions[frame, 0] * np.array([1, 0, 1])
+                for j, pj in enumerate(PARENTS):
+                    if pj >= 0:
+                        ax.plot([p[j, 0], p[pj, 0]], [p[j, 1], p[pj, 1]], "k-", lw=1.2)
+            ax.set_xlim(-0.9, 0.9)
+            ax.set_ylim(-0.2, 2.0)
+            ax.set_aspect("equal")
+            if r == 0:
+                ax.set_title(f"{c} s", fontsize=7)
+        axes[r, 0].text(-1.0, 0.9, method, fontsize=7, ha="right", va="center", transform=axes[r, 0].transData)
+    fig.subplots_adjust(left=0.22, wspace=0.05, hspace=0.1)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def write_strip(ev: EvalResult, sequences: Sequence[EvalSequence], out_dir: Path, seconds: int = 8) -> Path | None:
+    """``strip.png``: every method's dance on the same test song, poses at 1 s intervals."""
+    pick, rows = _strip_dances(ev, sequences)
+    if not rows:
+        return None
+    start_s = max(d.offset_s for _, d in rows)
+    return _draw_strip(rows, out_dir / "strip.png", seconds, start_s)
+
+
+def _beat_cell(res: dict, style: str) -> str:
+    bm, ch = _get(res, "beat_matching", style), _get(res, "beat_matching_chance", style)
+    if bm is None:
+        return "–"
+    return f"{bm * 100:.1f} / {ch * 100:.1f}"
+
+
+def _markdown(ev: EvalResult, paper_rows: dict[str, str], header: str) -> str:
+    R = ev.results
+    L = [header, ""]
+    # Table 2
+    L += ["## Table 2: FID (style-classifier features)", "",
+          "Lower is better. Ours: mean ± std over trials; per-style FID on that style's clips only.", "",
+          "| Method | FID | rumba | cha-cha | tango | waltz | paper row | paper FID |", "|---|---|---|---|---|---|---|---|"]
+    for m, res in R.items():
+        row = paper_rows.get(m, "")
+        pf = PAPER["fid"].get(row)
+        L.append(f"| {m} | {_fmt(_get(res, 'fid'))} ± {_fmt(_get(res, 'fid_std'))} | "
+                 + " | ".join(_fmt(_get(res, 'fid', s)) for s in TABLE_STYLES)
+                 + f" | {row or '–'} | {f'{pf[0]} ± {pf[1]}' if pf else '–'} |")
+    # Table 3
+    L += ["", "## Table 3: diversity and multimodality (mean pairwise classifier-feature distance)", "",
+          "Higher is more varied. Paper's numbers in brackets (AGCN features: the scales differ).", "",
+          "| Method | Diversity | MM rumba | MM cha-cha | MM tango | MM waltz | MM average |", "|---|---|---|---|---|---|---|"]
+    for m, res in R.items():
+        if "diversity" not in res:
+            continue
+        row = paper_rows.get(m, "")
+        pd, pm = PAPER["diversity"].get(row), PAPER["multimodality"].get(row)
+        cells = [f"{_fmt(_get(res, 'diversity'), 2)}" + (f" [{pd}]" if pd else "")]
+        for i, s in enumerate((*TABLE_STYLES, "all")):
+            cells.append(_fmt(_get(res, "multimodality", s), 2) + (f" [{pm[i]}]" if pm else ""))
+        L.append(f"| {m} | " + " | ".join(cells) + " |")
+    # Table 4
+    L += ["", "## Table 4: beat matching (%), ours / chance level", "",
+          "Paper 5.6: speed minima within ±2 frames (25 fps) of a music beat, over all dance beats. "
+          "Chance: the same dances against the music beats moved by a random fraction of their interval. "
+          "Paper's numbers in brackets.", "",
+          "| Method | rumba | cha-cha | tango | waltz | all | all minus chance |", "|---|---|---|---|---|---|---|"]
+    for m, res in R.items():
+        if "beat_matching" not in res:
+            continue
+        pb = PAPER["beat_matching"].get(paper_rows.get(m, ""))
+        cells = [_beat_cell(res, s) + (f" [{pb[i]}]" if pb else "") for i, s in enumerate(TABLE_STYLES)]
+        cells.append(_beat_cell(res, "all"))
+        cells.append(_fmt(_get(res, "beat_matching_minus_chance"), 1, 100))
+        L.append(f"| {m} | " + " | ".join(cells) + " |")
+    # Standard metrics
+    L += ["", "## The field's standard metrics", "",
+          "FID_k / FID_g: AIST++-style kinetic (72-d) and geometric (32-d) clip features, each dimension "
+          "standardised by the training-split data's mean and std. Beat Align Score: Bailando form, "
+          f"sigma = {M.BEAT_ALIGN_SIGMA_S:.2f} s ({M.BEAT_ALIGN_SIGMA_S * M.EVAL_FPS:.2f} frames at 25 fps), "
+          f"dance beats from the speed smoothed by a {M.BEAT_ALIGN_SMOOTH_S:.3f} s Gaussian. PFC: EDGE's form "
+          "(lower is better). Foot skating: horizontal speed of a foot within 5 cm of the local floor. "
+          "Speed/accel p95 vs data: mean over joints of the method's 95th percentile over the data's.", "",
+          "| Method | FID_k | FID_g | Beat Align | PFC | skate m/s | skate ratio | speed p95 vs data | accel p95 vs data |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for m, res in R.items():
+        L.append(f"| {m} | {_fmt(_get(res, 'fid_k'))} ± {_fmt(_get(res, 'fid_k_std'))} | "
+                 f"{_fmt(_get(res, 'fid_g'))} ± {_fmt(_get(res, 'fid_g_std'))} | {_fmt(_get(res, 'beat_align_score'), 3)} | "
+                 f"{_fmt(_get(res, 'pfc'), 2)} | {_fmt(_get(res, 'foot_skating_mps'), 3)} | "
+                 f"{_fmt(_get(res, 'foot_skating_ratio'), 3)} | {_fmt(_get(res, 'speed_p95_vs_data'), 2)} | "
+                 f"{_fmt(_get(res, 'accel_p95_vs_data'), 2)} |")
+    if ev.new_music:
+        L += ["", "## New music (songs with no dance; every style generated on every song)", "",
+              "| Method | beat matching % / chance | minus chance | Beat Align | Diversity | MM average |",
+              "|---|---|---|---|---|---|"]
+        for m, res in ev.new_music.items():
+            L.append(f"| {m} | {_beat_cell(res, 'all')} | {_fmt(_get(res, 'beat_matching_minus_chance'), 1, 100)} | "
+                     f"{_fmt(_get(res, 'beat_align_score'), 3)} | {_fmt(_get(res, 'diversity'), 2)} | "
+                     f"{_fmt(_get(res, 'multimodality'), 2)} |")
+    return "\n".join(L) + "\n"
+
+
+def write_report(ev: EvalResult, out_dir: str | Path, *, sequences: Sequence[EvalSequence],
+                 paper_rows: dict[str, str] | None = None, header: str = "# Evaluation results",
+                 notes: str = "") -> dict[str, Path]:
+    """Write ``results.json``, ``results.md``, ``bar_*.png`` and ``strip.png`` under ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paper_rows = paper_rows or {}
+    blob = {"results": ev.results, "new_music": ev.new_music, "info": ev.info, "paper_rows": paper_rows}
+    (out / "results.json").write_text(json.dumps(_jsonable(blob), indent=1))
+    paths = {"json": out / "results.json"}
+    charts = _bar_charts(ev.results, out)
+    if ev.new_music:
+        charts += _bar_charts(ev.new_music, out, prefix="new_music_")
+    strip = write_strip(ev, sequences, out)
+    md = _markdown(ev, paper_rows, header)
+    md += "\n## Plots\n\n" + "\n".join(f"![{p.stem}]({p.name})" for p in charts)
+    if strip is not None:
+        md += f"\n\n![poses at 1 s intervals]({strip.name})\n"
+    if notes:
+        md += "\n" + notes.rstrip() + "\n"
+    (out / "results.md").write_text(md)
+    paths["md"] = out / "results.md"
+    if strip is not None:
+        paths["strip"] = strip
+    for c in charts:
+        paths[c.stem] = c
+    return paths
