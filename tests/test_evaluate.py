@@ -133,3 +133,65 @@ def test_pipeline_end_to_end(tmp_path, tiny_classifier):
     assert "25.6 ± 3.3" in md and "[63.2]" in md
     assert paths["strip"].stat().st_size > 1000
     assert (tmp_path / "report" / "bar_beat_matching.png").is_file()
+
+
+def write_prepared_cache(folder, seqs, *, retimed: bool):
+    from mdot_live.features import FeatureConfig
+    from training.prepare import PreparedSequence, save_prepared
+
+    config = FeatureConfig()
+    rng = np.random.default_rng(3)
+    folder.mkdir(parents=True, exist_ok=True)
+    for s in seqs:
+        n_feat = int(round(s.motion.num_frames / FPS * config.fps))
+        prep = PreparedSequence(rotations=s.motion.rotations, root_translation=s.motion.root_translation, fps=FPS,
+                                style=s.style, name=s.name, has_audio=True,
+                                music_features=rng.normal(size=(n_feat, config.dim)).astype(np.float32),
+                                feature_fps=float(config.fps), beats_s=s.beats_s, retimed=retimed)
+        save_prepared(folder / f"{s.name}.npz", prep, input_hash="synthetic", config=config)
+
+
+def tiny_checkpoint(path):
+    from mdot_live.checkpoint import checkpoint_from_model, save_checkpoint
+    from mdot_live.features import FeatureConfig
+    from mdot_live.model import MDOTGenerator, ModelConfig
+
+    torch.manual_seed(0)
+    fc = FeatureConfig()
+    model = MDOTGenerator(ModelConfig(music_dim=fc.dim, noise_dim=4, local_dim=8, context_dim=8, latent_dim=8,
+                                      decoder_dim=16))
+    seed = (torch.eye(3).expand(2, 24, 3, 3).clone(), torch.tensor([[0.0, 0.9, 0.0]] * 2))
+    ckpt = checkpoint_from_model(model, feature_config=fc.to_dict(), styles=list(STYLE_PERIOD_S),
+                                 seed_poses={s: seed for s in STYLE_PERIOD_S}, metadata={"config_name": "no_gw"})
+    return save_checkpoint(path, ckpt)
+
+
+def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
+    from mdot_live.cli import main
+
+    names = [f"DANCE_{c}_{i}" for c in "WTCR" for i in (1, 2)]
+    seqs = make_sequences(2, 12.0, seed=11)
+    for s, n in zip(seqs, names):
+        s.name = n
+    write_prepared_cache(tmp_path / "cache", seqs, retimed=True)
+    write_prepared_cache(tmp_path / "raw", [s for s in seqs if s.name.endswith("_2")], retimed=False)
+    split = tmp_path / "split.yaml"
+    split.write_text("test: [DANCE_W_2, DANCE_C_2, DANCE_R_2]\n")
+    clf = SC.save_style_classifier(tmp_path / "clf.pt", tiny_classifier)
+    ck = tiny_checkpoint(tmp_path / "tiny.pt")
+    out = tmp_path / "reports" / "tiny"
+    rc = main(["eval", "--data", str(tmp_path / "no_dataset_here"), "--out", str(out), "--cache", str(tmp_path / "cache"),
+               "--raw-cache", str(tmp_path / "raw"), "--split", str(split), "--classifier", str(clf),
+               "--checkpoint", str(ck), "--no-shipped", "--seeds", "2", "--trials", "4", "--fid-trials", "3"])
+    assert rc == 0
+    blob = json.loads((out / "results.json").read_text())
+    res = blob["results"]
+    assert set(res) == {"Ground truth (train split)", "Ground truth (raw)", "Ground truth (re-timed)", "no_gw"}
+    assert blob["paper_rows"]["no_gw"] == "Ablation: Remove GW"
+    gen = res["no_gw"]
+    for metric in ("beat_matching", "beat_matching_chance", "fid", "fid_k", "fid_g", "diversity", "multimodality", "pfc"):
+        assert metric in gen, metric
+    assert "tango" in gen["beat_matching"]  # no tango test song: danced on the others' music
+    md = (out / "results.md").read_text()
+    assert "DANCE_W_2" in md and "Ablation: Remove GW" in md
+    assert (out / "strip.png").is_file()

@@ -676,3 +676,188 @@ def write_report(ev: EvalResult, out_dir: str | Path, *, sequences: Sequence[Eva
     for c in charts:
         paths[c.stem] = c
     return paths
+
+
+# --------------------------------------------------------------------------- inputs from the project's data
+
+PAPER_ROW_BY_KEY = (("lstm", "Tang et al. (2018) [27]"), ("wgan", "Ablation: WGAN"), ("no_gw", "Ablation: Remove GW"),
+                    ("nogw", "Ablation: Remove GW"), ("mdot", "MDOT-Net (Ours)"))
+
+
+def paper_row_for(label: str) -> str:
+    """The paper's row a method corresponds to, from its label or config name ('' if none)."""
+    low = label.lower().replace("-", "_").replace(" ", "_")
+    if low.startswith("ground_truth"):
+        return "Ground Truth" if "train" not in low else ""
+    for key, row in PAPER_ROW_BY_KEY:
+        if key in low:
+            return row
+    return ""
+
+
+def load_split(split_path: str | Path | None = None) -> dict[str, set[str]]:
+    """``{"train": names, "test": names}`` from the split YAML (default ``configs/split.yaml``).
+
+    Accepted layouts: ``train:``/``test:`` each a list of sequence names or a mapping style -> list;
+    or a mapping style -> {train: [...], test: [...]}.
+    """
+    import yaml
+
+    from mdot_live.paths import CONFIG_DIR
+
+    path = Path(split_path) if split_path is not None else CONFIG_DIR / "split.yaml"
+    if not path.is_file():
+        raise DataError(f"{path}: no train/test split file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DataError(f"{path}: not valid YAML ({exc})") from exc
+    out: dict[str, set[str]] = {"train": set(), "test": set()}
+
+    def names(v) -> set[str]:
+        if isinstance(v, dict):
+            return {str(x) for vv in v.values() for x in (vv or [])}
+        return {str(x) for x in (v or [])}
+
+    if isinstance(data, dict) and "test" in data:
+        out["test"] = names(data["test"])
+        out["train"] = names(data.get("train"))
+    elif isinstance(data, dict):
+        for v in data.values():
+            if isinstance(v, dict):
+                out["test"] |= names(v.get("test"))
+                out["train"] |= names(v.get("train"))
+    if not out["test"]:
+        raise DataError(f"{path}: no test sequences found (expected a 'test:' list)")
+    return out
+
+
+def load_split_sequences(cache: str | Path, split_path: str | Path | None = None) -> tuple[list, list]:
+    """The prepared sequences of the cache, as (train, test) by the split (train = the rest if
+    the split names no train list)."""
+    from training.prepare import load_prepared
+
+    seqs = load_prepared(cache)
+    if not seqs:
+        raise DataError(f"{cache}: no prepared sequences (run: mdot data prepare --data DIR --cache {cache})")
+    split = load_split(split_path)
+    test = [s for s in seqs if s.name in split["test"]]
+    train = [s for s in seqs if s.name not in split["test"] and (not split["train"] or s.name in split["train"])]
+    missing = split["test"] - {s.name for s in seqs}
+    if missing:
+        print(f"warning: test sequences not in {cache}: {', '.join(sorted(missing))}")
+    return train, test
+
+
+def sequence_motion(seq) -> Motion:
+    """The ground-truth Motion of a prepared sequence."""
+    return Motion(seq.rotations, seq.root_translation, float(seq.fps), meta={"name": seq.name})
+
+
+def sequence_positions(seq) -> np.ndarray:
+    """Global joint positions ``(T, 24, 3)`` at 25 fps of a prepared sequence."""
+    return M.joint_positions(sequence_motion(seq))
+
+
+def _first_beat(beats_s: np.ndarray, durations_s: np.ndarray) -> int:
+    """Index of the beat the first segment starts on (segments are consecutive inter-beat intervals)."""
+    gaps = np.diff(np.asarray(beats_s, float))
+    n = len(durations_s)
+    best, err = 0, np.inf
+    for k in range(0, len(gaps) - n + 1):
+        e = float(np.max(np.abs(gaps[k:k + n] - durations_s))) if n else 0.0
+        if e < err:
+            best, err = k, e
+    if n and err > 0.02:
+        raise DataError(f"segments do not match the sequence's beats (max gap error {err:.3f} s)")
+    return best
+
+
+def eval_sequence(seq) -> EvalSequence:
+    """A prepared sequence as an :class:`EvalSequence` (music segments from ``beat_segments``)."""
+    from training.segments import beat_segments
+
+    segs = beat_segments(seq)
+    beats = np.asarray(seq.beats_s, float)
+    durations = np.asarray(segs.duration_s, float)
+    return EvalSequence(seq.name, seq.style, beats, np.asarray(segs.music, np.float32), durations,
+                        _first_beat(beats, durations), sequence_motion(seq))
+
+
+def music_sequence(path: str | Path, feature_config) -> EvalSequence:
+    """A song with no dance: features, offline beats and per-beat segments, as for training."""
+    from mdot_live.features import beat_features, extract_features, load_audio, offline_beats
+
+    y = load_audio(path, sr=feature_config.sr)
+    frames, _ = extract_features(y=y, sr=feature_config.sr, config=feature_config)
+    beats = np.asarray(offline_beats(y=y, sr=feature_config.sr), float)
+    if len(beats) < 3:
+        raise DataError(f"{path}: fewer than three beats found; cannot evaluate on it")
+    music = beat_features(frames, feature_fps=feature_config.sr / feature_config.hop_length, beat_times_s=beats)
+    return EvalSequence(Path(path).stem, None, beats, music, np.diff(beats), 0, None)
+
+
+def default_cache(data_dir: str | Path) -> Path:
+    """The prepared cache ``mdot data prepare`` writes for ``data_dir`` by default."""
+    from mdot_live.paths import cache_dir
+
+    return cache_dir("prepared")
+
+
+PROTOCOL_NOTES = f"""## Protocol
+
+- All metrics at 25 fps on global joint positions from forward kinematics of the canonical skeleton.
+- Beat matching (paper 5.6): dance beats are the strict local minima of the mean joint speed (central
+  differences, no smoothing); matched within ±2 frames (±{M.BEAT_TOLERANCE_S:.2f} s) of a music beat; ratio
+  pooled over all dance beats of a style. Chance level: the same dance beats against the music beats moved
+  by a random fraction of their own interval (20 stratified draws), which keeps tempo and destroys phase.
+- Ground truth (re-timed) is on the beat by construction of the data preparation: an upper reference,
+  not evidence. The figure that matters is a generator's beat matching minus chance on test music it
+  never saw (and on new music).
+- FID (eq. 11, squared mean term as in Heusel et al.): features of the style classifier (skeleton-graph
+  CNN, 64-d penultimate features, no further normalisation) of clips of 100-250 frames, drawn style by
+  style; reference: real clips of the training split. "Ground truth (train split)" is the reference
+  against fresh clips of itself: the resampling floor.
+- Diversity: 20 clips of the same length from different music (different songs or non-overlapping
+  windows); multimodality: 5 dances (seeds) for the same music window; mean pairwise feature distance,
+  20 trials. The paper's numbers come from AGCN features, so only orderings compare.
+- A style with no test song is generated on every test song (its per-style entries use those dances;
+  "all" columns use only dances in the song's own style).
+"""
+
+
+def raw_test_sequences(data_dir: str | Path, names: Iterable[str], raw_cache: str | Path,
+                       log: Callable[[str], None] = print) -> list:
+    """The test sequences prepared with the raw timing (frames contiguous from ``start_position``).
+
+    Each is read from ``raw_cache`` when its file there is current (same inputs, timing and code as
+    ``training.prepare`` hashes them), else prepared now (IK and features, no re-timing) and stored.
+    """
+    from mdot_live.features import FeatureConfig
+    from training import prepare as P
+    from training.dataset import load_sequence
+
+    raw_cache = Path(raw_cache)
+    raw_cache.mkdir(parents=True, exist_ok=True)
+    config = FeatureConfig()
+    out = []
+    for name in sorted(names):
+        folder = Path(data_dir) / name
+        path = raw_cache / f"{name}.npz"
+        want = P.input_hash(folder, timing="raw", config=config) if folder.is_dir() else None
+        current = False
+        if path.is_file():
+            with np.load(path) as d:
+                current = want is None or ("input_hash" in d and str(d["input_hash"]) == want)
+        if not current:
+            if want is None:
+                raise DataError(f"{folder}: test sequence missing from the dataset and from {raw_cache}")
+            t = time.time()
+            seq = P.prepare_sequence(load_sequence(folder), timing="raw", config=config)
+            P.save_prepared(path, seq, input_hash=want, config=config)
+            log(f"  prepared {name} with raw timing in {time.time() - t:.1f} s")
+    files = {p.stem for p in raw_cache.glob("DANCE_*.npz")}
+    for seq in P.load_prepared(raw_cache):
+        if seq.name in set(names) and seq.name in files:
+            out.append(seq)
+    return out

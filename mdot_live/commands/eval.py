@@ -1,0 +1,126 @@
+"""``mdot eval``: the paper's tables (and the field's standard metrics) for the test split.
+
+Evaluates the test split's ground truth (re-timed, and with the raw timing unless --no-raw), the
+shipped checkpoint and every ``--checkpoint``; writes ``results.md``, ``results.json``, bar charts
+and a pose strip under ``--out``. ``--music DIR`` adds songs that have no dance (music-only metrics).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+AUDIO_SUFFIXES = (".mp3", ".wav", ".flac", ".ogg", ".m4a")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("eval", help="evaluate generators on the test split (paper Tables 2-4 and more)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", type=Path, required=True,
+                   help="the Tang et al. dataset folder (its prepared cache is used; see --cache)")
+    p.add_argument("--out", type=Path, required=True, help="report folder, e.g. reports/NAME")
+    p.add_argument("--checkpoint", action="append", default=[], metavar="CK[=LABEL]",
+                   help="a generator checkpoint to evaluate (repeatable); LABEL names its row")
+    p.add_argument("--music", type=Path, default=None, help="a folder of songs with no dance (new music)")
+    p.add_argument("--cache", type=Path, default=None,
+                   help="prepared (re-timed) cache of --data (default: the cache `mdot data prepare` uses)")
+    p.add_argument("--raw-cache", type=Path, default=None,
+                   help="where the test sequences prepared with the raw timing are kept (default: CACHE-raw)")
+    p.add_argument("--no-raw", action="store_true", help="skip the raw-timing ground-truth row")
+    p.add_argument("--split", type=Path, default=None, help="train/test split (default configs/split.yaml)")
+    p.add_argument("--classifier", type=Path, default=None,
+                   help="style classifier for FID features (default: the shipped one)")
+    p.add_argument("--no-shipped", action="store_true", help="skip the shipped checkpoint")
+    p.add_argument("--seeds", type=int, default=5, help="dances per test song and generator (default 5)")
+    p.add_argument("--trials", type=int, default=20, help="diversity / multimodality trials (default 20)")
+    p.add_argument("--fid-trials", type=int, default=10, help="FID clip draws (default 10)")
+    p.set_defaults(func=run)
+
+
+def _label_and_path(spec: str) -> tuple[str | None, Path]:
+    if "=" in spec:
+        path, label = spec.split("=", 1)
+        return label, Path(path)
+    return None, Path(spec)
+
+
+def _generator_label(gen, path: Path | None) -> str:
+    meta = {}
+    for attr in ("meta", "metadata", "training"):
+        value = getattr(gen, attr, None)
+        if isinstance(value, dict):
+            meta = value
+            break
+    name = meta.get("config_name") or meta.get("name") or meta.get("config")
+    if isinstance(name, str) and name:
+        name = Path(name).stem
+    return str(name or (path.stem if path is not None else "shipped"))
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    import torch
+
+    from mdot_live.errors import DataError
+    from mdot_live.generator import Generator
+    from training import evaluate as E
+    from training.style_classifier import load_style_classifier
+
+    torch.set_num_threads(1)
+    t0 = time.time()
+    cache = Path(args.cache) if args.cache is not None else E.default_cache(args.data)
+    print(f"mdot eval: data {args.data}, prepared cache {cache}")
+    train, test = E.load_split_sequences(cache, args.split)
+    test_music = [s for s in test if s.has_audio]
+    if not test_music:
+        raise DataError(f"{args.split or 'configs/split.yaml'}: no test sequence has music")
+    sequences = [E.eval_sequence(s) for s in test_music]
+    reference = [E.Dance("train", s.name, s.style, 0, E.sequence_positions(s), None) for s in train]
+    gt_retimed = E.ground_truth_dances(sequences, "Ground truth (re-timed)")
+    ground_truth = {"Ground truth (re-timed)": gt_retimed}
+    if not args.no_raw:
+        raw_cache = args.raw_cache if args.raw_cache is not None else cache.parent / f"{cache.name}-raw"
+        raw = [E.eval_sequence(s) for s in E.raw_test_sequences(args.data, [s.name for s in test_music], raw_cache)]
+        ground_truth = {"Ground truth (raw)": E.ground_truth_dances(raw, "Ground truth (raw)"), **ground_truth}
+    classifier = load_style_classifier(args.classifier)
+    generators, paper_rows, feature_configs = {}, {}, {}
+    specs: list[tuple[str | None, Path | None]] = [] if args.no_shipped else [("MDOT-Net (shipped)", None)]
+    specs += [_label_and_path(s) for s in args.checkpoint]
+    for label, path in specs:
+        gen = Generator.load(path)
+        name = label or _generator_label(gen, path)
+        if name in generators:
+            name = f"{name} ({path})"
+        generators[name] = (gen.generate, list(gen.styles))
+        feature_configs[name] = gen.feature_config
+        paper_rows[name] = E.paper_row_for(name if label != "MDOT-Net (shipped)" else "mdot")
+    for name in ground_truth:
+        paper_rows[name] = "Ground Truth"
+    new_music = []
+    if args.music is not None:
+        songs = sorted(p for p in Path(args.music).iterdir() if p.suffix.lower() in AUDIO_SUFFIXES)
+        if not songs:
+            raise DataError(f"{args.music}: no audio files ({', '.join(AUDIO_SUFFIXES)})")
+        configs = {repr(c) for c in feature_configs.values()}
+        if len(configs) > 1:
+            raise DataError("the checkpoints use different feature configs; evaluate new music one at a time")
+        fc = next(iter(feature_configs.values()))
+        new_music = [E.music_sequence(p, fc) for p in songs]
+    print(f"  {len(train)} training and {len(sequences)} test sequences with music; "
+          f"methods: {', '.join([*ground_truth, *generators])}")
+    cfg = E.EvalConfig(n_seeds=args.seeds, n_trials=args.trials, n_fid_trials=args.fid_trials)
+    ev = E.evaluate(reference=reference, ground_truth=ground_truth, generators=generators,
+                    test_sequences=sequences, classifier=classifier, new_music=new_music, cfg=cfg)
+    ev.info.update({"data": str(args.data), "cache": str(cache), "raw_timing": not args.no_raw,
+                    "test_sequences": [s.name for s in sequences], "train_sequences": [s.name for s in train],
+                    "checkpoints": {n: str(p) for (n, _), (_, p) in zip(generators.items(), specs)},
+                    "classifier": getattr(classifier, "meta", {}), "seeds": args.seeds,
+                    "new_music": [s.name for s in new_music]})
+    header = (f"# Evaluation results\n\nTest sequences: {', '.join(s.name for s in sequences)}; "
+              f"{len(train)} training sequences form the data distribution for FID. "
+              f"{args.seeds} dances per song and generator. Wall time {time.time() - t0:.0f} s on one thread.")
+    paths = E.write_report(ev, args.out, sequences=sequences, paper_rows=paper_rows, header=header,
+                           notes=E.PROTOCOL_NOTES)
+    print(f"  wrote {paths['md']} and {paths['json']} in {time.time() - t0:.0f} s")
+    return 0
