@@ -60,9 +60,16 @@ def offsets_from_lengths(bone_lengths_m: np.ndarray) -> np.ndarray:
     return off / norms * np.asarray(bone_lengths_m, dtype=np.float64)[:, None]
 
 
-# Canonical bone lengths (metres, from parent to joint; joint 0 unused). Until the dataset's
-# mean bone lengths are measured (training.ik), these are the template's own lengths.
-CANONICAL_BONE_LENGTHS_M: np.ndarray = np.linalg.norm(template_offsets(), axis=-1)
+# Canonical bone lengths (metres, from parent to joint; joint 0 unused): the Tang et al. dataset's
+# mean segment lengths over all frames of all 44 sequences of ../shared/dance_dataset (thigh 0.480,
+# shin 0.332, ankle->toe 0.174, upper arm 0.295, forearm 0.245, hip width 0.212, shoulder width
+# 0.286, hip midpoint->shoulder midpoint 0.452, shoulder midpoint->head markers 0.177), turned into
+# bone lengths on the template's directions by training.ik.canonical_lengths_from_measurements.
+# Recompute with: python -m training.ik ../shared/dance_dataset
+CANONICAL_BONE_LENGTHS_M: np.ndarray = np.array([
+    0.0000, 0.1728, 0.1728, 0.0744, 0.4799, 0.4799, 0.0863, 0.3321, 0.3321, 0.0353, 0.1735, 0.1735,
+    0.2124, 0.1195, 0.1195, 0.0980, 0.0829, 0.0829, 0.2952, 0.2952, 0.2453, 0.2453, 0.0829, 0.0829,
+])
 
 
 def rest_offsets() -> np.ndarray:

@@ -1,0 +1,1 @@
+"""Training side of mdot-live: dataset loading, IK, re-timing, preparation, segments, losses, training."""

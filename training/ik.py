@@ -1,0 +1,453 @@
+"""Inverse kinematics: the Tang et al. 23 points -> SMPL local rotations on the canonical skeleton.
+
+The 23 points (verified on the data, docs/data.md): two head markers 0, 1; waist 2 (about 16 cm
+above the hip line); chain A = shoulder 3, elbow 4, forearm 5, wrist 6, hand 22 (4.7 cm from the
+wrist, off the forearm axis), hip 7, knee 8, ankle 9, heel 10, toe 11; chain B = shoulder 12,
+elbow 13, forearm 21 (12 cm below the elbow), forearm 14 (off the forearm axis), wrist 15, hip 16,
+knee 17, ankle 18, heel 19, toe 20. Toe and heel are told apart by the knees, which point towards
+11 and 20 (and the heel lies closer to the ankle). Which chain is the left one is decided per
+sequence from the geometry (:func:`detect_sides`): with ``forward`` = heel -> toe and y up, the
+body's left is ``up x forward``.
+
+Method (all frames at once, numpy). Global orientations come from pairs of observed vectors: a
+primary one that the bone matches exactly and a secondary one that fixes the twist,
+``G = B(obs) B(rest)^T`` with ``B(d, s) = [d, s_perp, d x s_perp]``:
+
+- pelvis: hip line (primary), waist point above the hip midpoint (secondary);
+- spine3 (chest): shoulder line, mid-shoulder above the waist; spine1, spine2, spine3 share the
+  pelvis -> chest rotation equally (a third of its axis-angle each), collars stay at rest;
+- hips/knees: thigh/shin (primary), knee hinge axis ``thigh x shin`` (secondary), blended with
+  ``foot x thigh`` when the leg is straight;
+- ankles: ankle -> toe (primary), foot plane normal ``(toe - ankle) x (heel - ankle)``;
+- shoulders/elbows: upper arm/forearm, elbow hinge axis ``upper x forearm``, taken from the
+  nearest frame in time where the elbow is bent when it is straight;
+- wrists: a twist about the forearm from the hand point (22, or 14 on chain B) relative to its
+  sequence mean;
+- neck: the smallest rotation pointing neck -> head at the head markers' midpoint;
+- feet, hands, head: rest.
+
+Root translation is the pelvis position in metres, divided by the sequence's scale (performer
+size over canonical size, from bone lengths) so the canonical skeleton keeps the performer's
+proportions of travel and height.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mdot_live import rotations as R
+from mdot_live.errors import DataError
+from mdot_live.skeleton import (
+    JOINT_INDEX, NUM_JOINTS, PARENTS, forward_kinematics, rest_offsets, template_offsets,
+)
+
+__all__ = [
+    "IKResult",
+    "PointMap",
+    "bone_direction_errors_deg",
+    "canonical_lengths_from_measurements",
+    "detect_sides",
+    "fit_points",
+    "measure_segments",
+    "observed_joints",
+]
+
+J = JOINT_INDEX
+AIM_COLLARS = True
+CHEST_FROM_HIPS = False
+
+# Point indices of the two chains and the midline (see the module docstring).
+CHAIN_A = {"shoulder": 3, "elbow": 4, "wrist": 6, "hand": 22, "hip": 7, "knee": 8, "ankle": 9, "heel": 10, "toe": 11}
+CHAIN_B = {"shoulder": 12, "elbow": 13, "wrist": 15, "hand": 14, "hip": 16, "knee": 17, "ankle": 18, "heel": 19, "toe": 20}
+HEAD = (0, 1)
+WAIST = 2
+
+_STRAIGHT_SIN = np.sin(np.radians(15.0))
+"""Below this bend (sin of the angle between the segments) a hinge axis is not trusted."""
+_FOOT_WEIGHT = 0.1
+"""Weight of ``foot x thigh`` in the knee hinge axis (dominates only for a nearly straight leg)."""
+
+
+@dataclass(frozen=True)
+class PointMap:
+    """Which point index plays which part on each side, after :func:`detect_sides`."""
+
+    left: dict
+    right: dict
+    left_is_chain_a: bool
+    vote: float
+    """Fraction of frames whose geometry agreed with the decision."""
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def detect_sides(points: np.ndarray, *, name: str = "sequence", min_vote: float = 0.8) -> PointMap:
+    """Decide which chain is the body's left from the geometry, by a vote over frames.
+
+    Facing = heel -> toe of both feet (horizontal); left = up x facing; the chain whose hip lies
+    on the left side in most frames is the left chain.
+
+    Raises
+    ------
+    DataError
+        When fewer than ``min_vote`` of the frames agree (the layout is not the expected one).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    fwd = (p[:, CHAIN_A["toe"]] - p[:, CHAIN_A["heel"]]) + (p[:, CHAIN_B["toe"]] - p[:, CHAIN_B["heel"]])
+    fwd[:, 1] = 0.0
+    left = np.cross(np.array([0.0, 1.0, 0.0]), fwd)
+    a_left = ((p[:, CHAIN_A["hip"]] - p[:, CHAIN_B["hip"]]) * left).sum(-1) > 0
+    frac_a = float(a_left.mean())
+    vote = max(frac_a, 1.0 - frac_a)
+    if vote < min_vote:
+        raise DataError(f"{name}: cannot tell left from right ({vote:.0%} of frames agree; "
+                        f"need {min_vote:.0%}): the 23 points are not in the expected layout")
+    a_is_left = frac_a >= 0.5
+    return PointMap(left=CHAIN_A if a_is_left else CHAIN_B, right=CHAIN_B if a_is_left else CHAIN_A,
+                    left_is_chain_a=a_is_left, vote=vote)
+
+
+# ----------------------------------------------------------------------------------- lengths
+
+def measure_segments(points: np.ndarray, pmap: PointMap) -> dict[str, np.ndarray]:
+    """Per-frame lengths (input units) of the segments the canonical skeleton is sized from.
+
+    Keys: thigh, shin, foot (ankle -> toe), upper_arm, forearm (both sides stacked), hip_width,
+    shoulder_width, trunk (hip midpoint -> shoulder midpoint), head (shoulder midpoint -> head
+    markers' midpoint).
+    """
+    p = np.asarray(points, dtype=np.float64)
+
+    def d(a, b):
+        return np.linalg.norm(p[:, a] - p[:, b], axis=-1)
+
+    both = lambda a, b: np.concatenate([d(pmap.left[a], pmap.left[b]), d(pmap.right[a], pmap.right[b])])
+    mid_hip = 0.5 * (p[:, pmap.left["hip"]] + p[:, pmap.right["hip"]])
+    mid_sh = 0.5 * (p[:, pmap.left["shoulder"]] + p[:, pmap.right["shoulder"]])
+    head = 0.5 * (p[:, HEAD[0]] + p[:, HEAD[1]])
+    return {
+        "thigh": both("hip", "knee"), "shin": both("knee", "ankle"), "foot": both("ankle", "toe"),
+        "upper_arm": both("shoulder", "elbow"), "forearm": both("elbow", "wrist"),
+        "hip_width": d(pmap.left["hip"], pmap.right["hip"]),
+        "shoulder_width": d(pmap.left["shoulder"], pmap.right["shoulder"]),
+        "trunk": np.linalg.norm(mid_sh - mid_hip, axis=-1),
+        "head": np.linalg.norm(head - mid_sh, axis=-1),
+    }
+
+
+def _solve_scale(a: np.ndarray, b: np.ndarray, target: float) -> float:
+    """Positive ``k`` with ``|k a + b| = target``."""
+    qa, qb, qc = a @ a, 2 * a @ b, b @ b - target ** 2
+    return float((-qb + np.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa))
+
+
+def canonical_lengths_from_measurements(means_m: dict[str, float]) -> np.ndarray:
+    """Bone lengths ``(24,)`` in metres whose rest skeleton has the measured segment means.
+
+    Template directions are kept (:func:`mdot_live.skeleton.template_offsets`). Limb bones take the
+    measured lengths; the pelvis -> hip offsets are scaled to the hip width, collars and shoulder
+    offsets to the shoulder width, the three spine bones so the hip midpoint -> shoulder midpoint
+    distance is the trunk length, neck and head bones so the shoulder midpoint -> head distance is
+    the head length, and hands with the forearm's ratio to the template.
+    """
+    t = template_offsets()
+    tl = np.linalg.norm(t, axis=-1)
+    L = tl.copy()
+    for j in (J["left_knee"], J["right_knee"]):
+        L[j] = means_m["thigh"]
+    for j in (J["left_ankle"], J["right_ankle"]):
+        L[j] = means_m["shin"]
+    for j in (J["left_foot"], J["right_foot"]):
+        L[j] = means_m["foot"]
+    for j in (J["left_elbow"], J["right_elbow"]):
+        L[j] = means_m["upper_arm"]
+    for j in (J["left_wrist"], J["right_wrist"]):
+        L[j] = means_m["forearm"]
+    k_hip = 0.5 * means_m["hip_width"] / abs(t[J["left_hip"], 0])
+    L[J["left_hip"]] = L[J["right_hip"]] = k_hip * tl[J["left_hip"]]
+    k_sh = 0.5 * means_m["shoulder_width"] / abs(t[J["left_collar"], 0] + t[J["left_shoulder"], 0])
+    for j in ("left_collar", "right_collar", "left_shoulder", "right_shoulder"):
+        L[J[j]] = k_sh * tl[J[j]]
+    spine = t[J["spine1"]] + t[J["spine2"]] + t[J["spine3"]]
+    sh_mid = 0.5 * (t[J["left_collar"]] + t[J["left_shoulder"]] + t[J["right_collar"]] + t[J["right_shoulder"]])
+    hip_mid = 0.5 * (t[J["left_hip"]] + t[J["right_hip"]])
+    k_sp = _solve_scale(spine, k_sh * sh_mid - k_hip * hip_mid, means_m["trunk"])
+    for j in ("spine1", "spine2", "spine3"):
+        L[J[j]] = k_sp * tl[J[j]]
+    neck_head = t[J["neck"]] + t[J["head"]]
+    k_hd = _solve_scale(neck_head, -k_sh * sh_mid, means_m["head"])
+    L[J["neck"]] = k_hd * tl[J["neck"]]
+    L[J["head"]] = k_hd * tl[J["head"]]
+    k_hand = means_m["forearm"] / tl[J["left_wrist"]]
+    L[J["left_hand"]] = L[J["right_hand"]] = k_hand * tl[J["left_hand"]]
+    L[0] = 0.0
+    return L
+
+
+# ----------------------------------------------------------------------------------- fitting
+
+def _basis(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """Orthonormal frames ``(..., 3, 3)`` whose columns are d, s_perp, d x s_perp."""
+    d = _unit(primary)
+    s = secondary - (secondary * d).sum(-1, keepdims=True) * d
+    s = _unit(s)
+    return np.stack([d, s, np.cross(d, s)], axis=-1)
+
+
+def _two_vector(obs_p, obs_s, rest_p, rest_s) -> np.ndarray:
+    """Global rotation taking rest (primary, secondary) to observed (primary exactly)."""
+    b_rest = _basis(np.asarray(rest_p, float), np.asarray(rest_s, float))
+    return _basis(obs_p, obs_s) @ np.swapaxes(b_rest, -1, -2)
+
+
+def _fill_unreliable(axis: np.ndarray, reliable: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Replace unreliable rows of ``axis`` by the nearest reliable row in time (fallback if none)."""
+    if reliable.all():
+        return axis
+    if not reliable.any():
+        return fallback
+    idx = np.flatnonzero(reliable)
+    t = np.arange(len(axis))
+    pos = np.clip(np.searchsorted(idx, t), 1, len(idx) - 1) if len(idx) > 1 else np.zeros_like(t)
+    if len(idx) > 1:
+        lo, hi = idx[pos - 1], idx[pos]
+        nearest = np.where(np.abs(t - lo) <= np.abs(hi - t), lo, hi)
+    else:
+        nearest = np.full_like(t, idx[0])
+    return np.where(reliable[:, None], axis, axis[nearest])
+
+
+def _local(glob: np.ndarray, parent_glob: np.ndarray) -> np.ndarray:
+    return np.swapaxes(parent_glob, -1, -2) @ glob
+
+
+def _power(rot: np.ndarray, frac: float) -> np.ndarray:
+    return R.axis_angle_to_matrix(R.matrix_to_axis_angle(rot) * frac)
+
+
+@dataclass
+class IKResult:
+    """A fit: local rotations ``(T, 24, 3, 3)``, root translation ``(T, 3)`` metres, and checks.
+
+    ``scale`` is the performer's size over the canonical skeleton's (bone-length ratio);
+    ``positions_m`` are the FK joint positions of the fit times ``scale`` (in the input's world
+    frame, metres), comparable with the observed points.
+    """
+
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    scale: float
+    point_map: PointMap
+    positions_m: np.ndarray
+    bone_errors_deg: dict[str, np.ndarray]
+    mpjpe_cm: float
+
+    @property
+    def bone_error_mean_deg(self) -> float:
+        return float(np.mean([v.mean() for v in self.bone_errors_deg.values()]))
+
+    @property
+    def bone_error_max_deg(self) -> float:
+        return float(max(v.max() for v in self.bone_errors_deg.values()))
+
+
+def observed_joints(points_m: np.ndarray, pmap: PointMap) -> dict[int, np.ndarray]:
+    """SMPL joint index -> the observed position ``(T, 3)`` standing for it (15 joints)."""
+    p = points_m
+    out = {}
+    for side, m in (("left", pmap.left), ("right", pmap.right)):
+        for part, joint in (("hip", "hip"), ("knee", "knee"), ("ankle", "ankle"), ("toe", "foot"),
+                            ("shoulder", "shoulder"), ("elbow", "elbow"), ("wrist", "wrist")):
+            out[J[f"{side}_{joint}"]] = p[:, m[part]]
+    out[J["head"]] = 0.5 * (p[:, HEAD[0]] + p[:, HEAD[1]])
+    return out
+
+
+# Observed bones: (name, joint a, joint b) compared as directions a -> b.
+_BONES = []
+for _s in ("left", "right"):
+    _BONES += [(f"{_s}_thigh", J[f"{_s}_hip"], J[f"{_s}_knee"]), (f"{_s}_shin", J[f"{_s}_knee"], J[f"{_s}_ankle"]),
+               (f"{_s}_foot", J[f"{_s}_ankle"], J[f"{_s}_foot"]),
+               (f"{_s}_upper_arm", J[f"{_s}_shoulder"], J[f"{_s}_elbow"]),
+               (f"{_s}_forearm", J[f"{_s}_elbow"], J[f"{_s}_wrist"])]
+_BONES += [("hip_line", J["right_hip"], J["left_hip"]), ("shoulder_line", J["right_shoulder"], J["left_shoulder"])]
+
+
+def bone_direction_errors_deg(fk_positions: np.ndarray, observed: dict[int, np.ndarray]) -> dict[str, np.ndarray]:
+    """Angle (degrees, per frame) between each observed bone and the same bone of the fit.
+
+    The bones are the limb segments (thigh, shin, foot, upper arm, forearm, both sides), the hip
+    line, the shoulder line, the trunk (hip midpoint -> shoulder midpoint) and the head (shoulder
+    midpoint -> head).
+    """
+    out = {}
+
+    def ang(u, v):
+        c = (_unit(u) * _unit(v)).sum(-1)
+        return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+    for name, a, b in _BONES:
+        out[name] = ang(fk_positions[:, b] - fk_positions[:, a], observed[b] - observed[a])
+    mid = lambda src, a, b: 0.5 * (src[a] + src[b])
+    fk = {j: fk_positions[:, j] for j in range(NUM_JOINTS)}
+    hip_o, hip_f = mid(observed, J["left_hip"], J["right_hip"]), mid(fk, J["left_hip"], J["right_hip"])
+    sh_o = mid(observed, J["left_shoulder"], J["right_shoulder"])
+    sh_f = mid(fk, J["left_shoulder"], J["right_shoulder"])
+    out["trunk"] = ang(sh_f - hip_f, sh_o - hip_o)
+    out["head"] = ang(fk[J["head"]] - sh_f, observed[J["head"]] - sh_o)
+    return out
+
+
+def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "sequence",
+               pmap: PointMap | None = None, offsets: np.ndarray | None = None) -> IKResult:
+    """Fit SMPL local rotations on the canonical skeleton to a sequence of 23-point frames.
+
+    Parameters
+    ----------
+    points : array, shape (T, 23, 3)
+        World positions (skeleton + center), y up, in units with ``units_per_m`` per metre
+        (centimetres for the Tang et al. files).
+    name : str
+        Named in errors.
+    pmap : PointMap, optional
+        Side assignment; decided by :func:`detect_sides` when omitted.
+    offsets : array, shape (24, 3), optional
+        Rest skeleton; the canonical one when omitted.
+
+    Returns
+    -------
+    IKResult
+    """
+    p = np.asarray(points, dtype=np.float64) / units_per_m
+    if p.ndim != 3 or p.shape[1:] != (23, 3) or len(p) == 0:
+        raise DataError(f"{name}: points must have shape (T, 23, 3) with T > 0, got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise DataError(f"{name}: points hold NaN or infinite values")
+    pmap = pmap or detect_sides(p, name=name)
+    off = rest_offsets() if offsets is None else np.asarray(offsets, dtype=np.float64)
+    rest_pos, _ = forward_kinematics(np.broadcast_to(np.eye(3), (NUM_JOINTS, 3, 3)).copy(), offsets=off)
+    T = len(p)
+    L, Rt = pmap.left, pmap.right
+    P = lambda i: p[:, i]
+    G = np.zeros((T, NUM_JOINTS, 3, 3))
+    G[:] = np.eye(3)
+    ex, ey = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+
+    # Pelvis and chest.
+    hip_l, hip_r = P(L["hip"]), P(Rt["hip"])
+    sh_l, sh_r = P(L["shoulder"]), P(Rt["shoulder"])
+    mid_hip, mid_sh = 0.5 * (hip_l + hip_r), 0.5 * (sh_l + sh_r)
+    waist = P(WAIST)
+    G[:, 0] = _two_vector(hip_l - hip_r, waist - mid_hip, ex, ey)
+    g_chest = _two_vector(sh_l - sh_r, mid_sh - (mid_hip if CHEST_FROM_HIPS else waist), ex, ey)
+    third = _power(_local(g_chest, G[:, 0]), 1.0 / 3.0)
+    G[:, J["spine1"]] = G[:, 0] @ third
+    G[:, J["spine2"]] = G[:, J["spine1"]] @ third
+    G[:, J["spine3"]] = G[:, J["spine2"]] @ third
+    for c in ("left_collar", "right_collar", "neck"):
+        G[:, J[c]] = G[:, J["spine3"]]
+
+    pelvis_fwd = G[:, 0, :, 2]
+    chest_fwd = G[:, J["spine3"], :, 2]
+    for side, m in (("left", L), ("right", Rt)):
+        # Legs.
+        hip, knee, ankle, toe, heel = P(m["hip"]), P(m["knee"]), P(m["ankle"]), P(m["toe"]), P(m["heel"])
+        thigh, shin, foot = knee - hip, ankle - knee, toe - ankle
+        bend = np.cross(_unit(thigh), _unit(shin))
+        along = np.cross(_unit(foot), _unit(thigh))
+        along = np.where((np.linalg.norm(along, axis=-1) > 0.2)[:, None], along, np.cross(pelvis_fwd, _unit(thigh)))
+        bend = np.where(((bend * along).sum(-1) > 0)[:, None], bend, 0.0)  # hyperextension: no hinge info
+        hinge = bend + _FOOT_WEIGHT * _unit(along)
+        jh, jk, ja, jf = J[f"{side}_hip"], J[f"{side}_knee"], J[f"{side}_ankle"], J[f"{side}_foot"]
+        G[:, jh] = _two_vector(thigh, hinge, off[jk], ex)
+        G[:, jk] = _two_vector(shin, hinge, off[ja], ex)
+        foot_normal = np.cross(foot, heel - ankle)
+        G[:, ja] = _two_vector(foot, foot_normal, off[jf], ex)
+        G[:, jf] = G[:, ja]
+        # Arms.
+        sh, el, wr, hand = P(m["shoulder"]), P(m["elbow"]), P(m["wrist"]), P(m["hand"])
+        upper, fore = el - sh, wr - el
+        rest_hinge = -ey if side == "left" else ey
+        bend = np.cross(_unit(upper), _unit(fore))
+        fallback = np.cross(_unit(upper), chest_fwd)
+        bend = _fill_unreliable(bend, np.linalg.norm(bend, axis=-1) > _STRAIGHT_SIN, fallback)
+        js, je, jw, jhd = J[f"{side}_shoulder"], J[f"{side}_elbow"], J[f"{side}_wrist"], J[f"{side}_hand"]
+        G[:, js] = _two_vector(upper, bend, off[je], rest_hinge)
+        G[:, je] = _two_vector(fore, bend, off[jw], rest_hinge)
+        # Wrist twist about the forearm from the hand point, relative to its sequence mean.
+        axis_rest = _unit(off[jw])
+        v = np.einsum("tji,tj->ti", G[:, je], hand - wr)  # in the elbow frame
+        ref = _unit(rest_hinge - (rest_hinge @ axis_rest) * axis_rest)
+        ref2 = np.cross(axis_rest, ref)
+        phi = np.arctan2(v @ ref2, v @ ref)
+        phi0 = np.arctan2(np.sin(phi).mean(), np.cos(phi).mean())
+        twist = np.angle(np.exp(1j * (phi - phi0)))
+        G[:, jw] = G[:, je] @ R.axis_angle_to_matrix(axis_rest[None] * twist[:, None])
+        G[:, jhd] = G[:, jw]
+
+    head_obs = 0.5 * (P(HEAD[0]) + P(HEAD[1]))
+
+    # Scale (performer / canonical) from the limb bones; root from the hip midpoint.
+    obs = observed_joints(p, pmap)
+    num = den = 0.0
+    for _, a, b in _BONES[:-2]:
+        num += np.linalg.norm(obs[b] - obs[a], axis=-1).sum()
+        den += len(p) * np.linalg.norm(rest_pos[b] - rest_pos[a])
+    scale = num / den
+    hip_off = 0.5 * (rest_pos[J["left_hip"]] + rest_pos[J["right_hip"]])
+    root = mid_hip / scale - np.einsum("tij,j->ti", G[:, 0], hip_off)
+
+    # Collars aim their bone at the observed shoulders, the neck at the head markers' midpoint:
+    # the smallest rotation (no twist) from the rest bone, in the chest frame.
+    rot = lambda j, v: np.einsum("tij,tj->ti", G[:, j], v)
+    chest_pos = (root + rot(0, np.broadcast_to(off[J["spine1"]], root.shape))
+                 + rot(J["spine1"], np.broadcast_to(off[J["spine2"]], root.shape))
+                 + rot(J["spine2"], np.broadcast_to(off[J["spine3"]], root.shape)))
+    g9 = G[:, J["spine3"]]
+    for joint, child, target in (("left_collar", "left_shoulder", sh_l), ("right_collar", "right_shoulder", sh_r),
+                                 ("neck", "head", head_obs)):
+        if joint.endswith("collar") and not AIM_COLLARS:
+            continue
+        base = chest_pos + rot(J["spine3"], np.broadcast_to(off[J[joint]], root.shape))
+        want = np.einsum("tji,tj->ti", g9, target / scale - base)
+        G[:, J[joint]] = g9 @ R.rotation_between(np.broadcast_to(_unit(off[J[child]]), want.shape), want)
+    G[:, J["head"]] = G[:, J["neck"]]
+
+    local = np.empty_like(G)
+    local[:, 0] = G[:, 0]
+    for j in range(1, NUM_JOINTS):
+        local[:, j] = _local(G[:, j], G[:, PARENTS[j]])
+    pos, _ = forward_kinematics(local, root, offsets=off)
+    pos_m = pos * scale
+    errs = bone_direction_errors_deg(pos_m, obs)
+    mpjpe = float(np.mean([np.linalg.norm(pos_m[:, j] - o, axis=-1).mean() for j, o in obs.items()]) * 100.0)
+    return IKResult(rotations=local.astype(np.float32), root_translation=root.astype(np.float32), scale=float(scale),
+                    point_map=pmap, positions_m=pos_m, bone_errors_deg=errs, mpjpe_cm=mpjpe)
+
+
+def _main() -> None:  # pragma: no cover - provenance of skeleton.CANONICAL_BONE_LENGTHS_M
+    """``python -m training.ik DATA_DIR``: print the dataset's mean segment lengths and bone lengths."""
+    import sys
+
+    from training.dataset import list_sequences, load_sequence
+
+    sums: dict[str, float] = {}
+    counts: dict[str, int] = {}
+    for folder in list_sequences(sys.argv[1]):
+        seq = load_sequence(folder)
+        seg = measure_segments(seq.points_cm / 100.0, detect_sides(seq.points_cm, name=seq.name))
+        for k, v in seg.items():
+            sums[k] = sums.get(k, 0.0) + float(v.sum())
+            counts[k] = counts.get(k, 0) + v.size
+    means = {k: sums[k] / counts[k] for k in sums}
+    print("segment means (m):", {k: round(v, 4) for k, v in means.items()})
+    lengths = canonical_lengths_from_measurements(means)
+    print("CANONICAL_BONE_LENGTHS_M = np.array([" + ", ".join(f"{x:.4f}" for x in lengths) + "])")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _main()

@@ -1,0 +1,381 @@
+"""Dataset preparation: Tang et al. folders -> one cached ``.npz`` per sequence + ``report.json``.
+
+For each ``DANCE_*`` folder: load and validate (:mod:`training.dataset`), fit SMPL rotations to
+the 23 points (:mod:`training.ik`), compute the music features (:func:`mdot_live.features.
+extract_features`, causal, from the song's start) and offline beats
+(:func:`mdot_live.features.offline_beats`) of the song up to the end of the danced span, and, with
+``timing="retimed"`` (default), warp the motion's time so its accents land on the beats
+(:mod:`training.retime`). Frame ``k`` of the raw motion is taken at song time
+``(start_position + k) / 25`` s (contiguous from ``start_position``, docs/data.md).
+
+Cached file ``<cache>/<name>.npz`` keys (contracts.md): ``rotations (T,24,3,3) f32``,
+``root_translation (T,3) f32`` metres, ``fps``, ``style``, ``name``, ``has_audio``,
+``music_features (F,dim) f32`` (F = 0 without audio), ``feature_fps``, ``beats_s`` (seconds on the
+motion's own clock, frame 0 at 0 s), ``retimed``; added: ``input_hash`` (skips unchanged
+sequences on a re-run), ``feature_config`` and ``report`` (JSON strings).
+
+Motion-only folders get no music; their ``beats_s`` are the dance's own beats (librosa's tracker
+on the inverted mean joint speed), so they still split into beat segments for the OT term.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mdot_live.errors import AudioError, DataError, MdotError
+from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats
+from mdot_live.paths import cache_dir as default_cache_dir
+from mdot_live.skeleton import CANONICAL_BONE_LENGTHS_M, forward_kinematics
+from training import dataset, ik, retime
+from training.dataset import DANCE_FPS, TangSequence, check_song_duration, list_sequences, load_sequence, song_duration_s
+from training.metrics import beat_matching, beat_matching_chance, dance_beats
+
+__all__ = ["PREP_VERSION", "TIMINGS", "PreparedSequence", "load_prepared", "prepare_dataset", "prepare_sequence"]
+
+PREP_VERSION = "1"
+"""Bump when the cached format or the method changes (the source of the modules is hashed too)."""
+TIMINGS = ("retimed", "raw")
+_MARGIN_S = 2.0
+"""Audio decoded beyond the end of the danced span (room for the warp's shift)."""
+
+
+@dataclass
+class PreparedSequence:
+    """One prepared sequence, as stored in ``<cache>/<name>.npz`` (see the module docstring)."""
+
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    fps: float
+    style: str
+    name: str
+    has_audio: bool
+    music_features: np.ndarray
+    feature_fps: float
+    beats_s: np.ndarray
+    retimed: bool
+    report: dict = field(default_factory=dict)
+
+    @property
+    def num_frames(self) -> int:
+        return self.rotations.shape[0]
+
+    @property
+    def duration_s(self) -> float:
+        return self.num_frames / self.fps
+
+
+# ------------------------------------------------------------------------------------- hashing
+
+def _code_fingerprint() -> str:
+    h = hashlib.sha1(PREP_VERSION.encode())
+    for mod in (dataset, ik, retime):
+        h.update(inspect.getsource(mod).encode())
+    h.update(inspect.getsource(prepare_sequence).encode())
+    h.update(np.asarray(CANONICAL_BONE_LENGTHS_M, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def input_hash(folder: Path, *, timing: str, config: FeatureConfig) -> str:
+    """Hash of a sequence folder's files, the timing, the feature config and the code version."""
+    h = hashlib.sha1(_code_fingerprint().encode())
+    h.update(json.dumps({"timing": timing, "features": config.to_dict()}, sort_keys=True).encode())
+    for fname in ("config.json", "skeletons.json", "audio.mp3"):
+        p = folder / fname
+        h.update(fname.encode())
+        h.update(p.read_bytes() if p.is_file() else b"<absent>")
+    return h.hexdigest()
+
+
+# ------------------------------------------------------------------------------------- one sequence
+
+def _beats_report(positions: np.ndarray, beats_s: np.ndarray) -> dict:
+    db = dance_beats(positions, DANCE_FPS)
+    bm = beat_matching(db, beats_s)
+    ch = beat_matching_chance(db, beats_s) if len(beats_s) >= 2 else None
+    return {"dance_beats": bm.total, "matched": bm.matched, "ratio": bm.ratio,
+            "chance_matched": ch.matched if ch else float("nan"), "chance_ratio": ch.ratio if ch else float("nan")}
+
+
+def _motion_beats(positions: np.ndarray) -> np.ndarray:
+    """Beats of a dance without music: librosa's tracker on the inverted mean joint speed."""
+    import librosa
+
+    from training.metrics import mean_joint_speed
+
+    speed = mean_joint_speed(positions, DANCE_FPS)
+    env = np.maximum(0.0, np.median(speed) - speed)  # peaks at the speed minima
+    hop = 1
+    _, beats = librosa.beat.beat_track(onset_envelope=env.astype(np.float32), sr=int(DANCE_FPS), hop_length=hop,
+                                       units="time")
+    return np.asarray(beats, dtype=np.float64)
+
+
+def _ik_report(fit: ik.IKResult) -> dict:
+    limb = {k: v for k, v in fit.bone_errors_deg.items() if k.startswith(("left_", "right_"))}
+    other = {k: v for k, v in fit.bone_errors_deg.items() if k not in limb}
+    return {
+        "ik_bone_direction_error_deg": {"mean": float(np.mean([v.mean() for v in limb.values()])),
+                                        "max": float(max(v.max() for v in limb.values())),
+                                        "per_bone_mean": {k: float(v.mean()) for k, v in limb.items()}},
+        "ik_composite_direction_error_deg": {k: {"mean": float(v.mean()), "max": float(v.max())} for k, v in other.items()},
+        "ik_mpjpe_cm": fit.mpjpe_cm,
+        "ik_scale": fit.scale,
+        "sides": {"left_chain": "A (3-11, 22)" if fit.point_map.left_is_chain_a else "B (12-21)",
+                  "vote": fit.point_map.vote},
+    }
+
+
+def prepare_sequence(seq: TangSequence, *, timing: str = "retimed",
+                     config: FeatureConfig | None = None) -> PreparedSequence:
+    """Fit, (re-)time and attach music to one loaded sequence.
+
+    Raises
+    ------
+    DataError, AudioError
+        Naming the file when the song is shorter than the span or cannot be decoded.
+    """
+    if timing not in TIMINGS:
+        raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
+    config = config or FeatureConfig()
+    fit = ik.fit_points(seq.points_cm, name=seq.name)
+    report = {"name": seq.name, "style": seq.style, "has_audio": seq.has_audio, "raw_frames": seq.num_frames,
+              "span_frames": seq.end_frame - seq.start_frame, **_ik_report(fit), "problems": []}
+    fps = seq.fps
+    feature_fps = config.fps
+    if not seq.has_audio:
+        rot, trans = fit.rotations, fit.root_translation
+        beats = _motion_beats(fit.positions_m)
+        music = np.zeros((0, config.dim), dtype=np.float32)
+        report.update(timing="raw", retiming=None)
+        retimed = False
+    else:
+        check_song_duration(seq, song_duration_s(seq.audio_path))
+        start_s = seq.start_frame / fps
+        raw_end_s = start_s + (seq.num_frames - 1) / fps
+        y = load_audio(seq.audio_path, sr=config.sr, duration_s=raw_end_s + _MARGIN_S)
+        frames, _ = extract_features(y=y, sr=config.sr, config=config)
+        song_beats = offline_beats(y=y, sr=config.sr)
+        raw_beats = song_beats[(song_beats >= start_s) & (song_beats <= raw_end_s)] - start_s
+        before = _beats_report(fit.positions_m, raw_beats)
+        if timing == "raw":
+            u0 = start_s
+            rot, trans = fit.rotations, fit.root_translation
+            report.update(timing="raw", retiming={"before": before})
+            retimed = False
+        else:
+            accents = start_s + dance_beats(fit.positions_m, fps)
+            warp = retime.fit_warp(accents, song_beats, start_s=start_s, end_s=raw_end_s, fps=fps)
+            # Output frames on the song clock, starting on the feature grid (1 / feature_fps).
+            # Frames the warp moves before the song's start or past its decoded end are dropped.
+            u0 = max(float(np.ceil(warp(np.array(start_s)) * feature_fps - 1e-6) / feature_fps), 0.0)
+            u_end = min(float(warp(np.array(raw_end_s))), len(frames) / feature_fps - 1.0 / fps)
+            u = u0 + np.arange(int(np.floor((u_end - u0) * fps + 1e-6)) + 1) / fps
+            rot, trans = retime.resample_motion_at(fit.rotations, fit.root_translation,
+                                                   (warp.inverse(u) - start_s) * fps)
+            retimed = True
+            report.update(timing="retimed", retiming={"before": before, "warp": warp.rate_stats()})
+        n = rot.shape[0]
+        beats = song_beats[(song_beats >= u0) & (song_beats <= u0 + (n - 1) / fps)] - u0
+        k0 = int(round(u0 * feature_fps))
+        n_feat = int(round(n / fps * feature_fps))
+        music = frames[k0:k0 + n_feat]
+        if len(music) < n_feat:
+            raise AudioError(f"{seq.audio_path}: features end {n_feat - len(music)} frames before the motion")
+        if retimed:
+            pos, _ = forward_kinematics(rot.astype(np.float64), trans.astype(np.float64))
+            report["retiming"]["after"] = _beats_report(pos, beats)
+    report.update(frames=int(rot.shape[0]), seconds=float(rot.shape[0] / fps), beats=int(len(beats)))
+    return PreparedSequence(rotations=np.asarray(rot, np.float32), root_translation=np.asarray(trans, np.float32),
+                            fps=fps, style=seq.style, name=seq.name, has_audio=seq.has_audio,
+                            music_features=np.asarray(music, np.float32), feature_fps=float(feature_fps),
+                            beats_s=np.asarray(beats, np.float64), retimed=retimed, report=report)
+
+
+# ------------------------------------------------------------------------------------- cache files
+
+def save_prepared(path: Path, seq: PreparedSequence, *, input_hash: str, config: FeatureConfig) -> None:
+    """Write one prepared sequence atomically."""
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, rotations=seq.rotations, root_translation=seq.root_translation, fps=np.float32(seq.fps),
+                 style=np.str_(seq.style), name=np.str_(seq.name), has_audio=np.bool_(seq.has_audio),
+                 music_features=seq.music_features, feature_fps=np.float32(seq.feature_fps),
+                 beats_s=seq.beats_s, retimed=np.bool_(seq.retimed), input_hash=np.str_(input_hash),
+                 feature_config=np.str_(json.dumps(config.to_dict())), report=np.str_(json.dumps(seq.report)))
+    tmp.replace(path)
+
+
+_KEYS = ("rotations", "root_translation", "fps", "style", "name", "has_audio", "music_features",
+         "feature_fps", "beats_s", "retimed")
+
+
+def _read_npz(path: Path) -> tuple[PreparedSequence, str]:
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            missing = [k for k in _KEYS if k not in d]
+            if missing:
+                raise DataError(f"{path}: missing key(s) {', '.join(missing)} (not a prepared sequence)")
+            seq = PreparedSequence(
+                rotations=d["rotations"].astype(np.float32), root_translation=d["root_translation"].astype(np.float32),
+                fps=float(d["fps"]), style=str(d["style"]), name=str(d["name"]), has_audio=bool(d["has_audio"]),
+                music_features=d["music_features"].astype(np.float32), feature_fps=float(d["feature_fps"]),
+                beats_s=d["beats_s"].astype(np.float64), retimed=bool(d["retimed"]),
+                report=json.loads(str(d["report"])) if "report" in d else {})
+            h = str(d["input_hash"]) if "input_hash" in d else ""
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: not a readable prepared sequence ({exc})") from exc
+    t = seq.rotations.shape[0]
+    if seq.rotations.shape != (t, 24, 3, 3) or seq.root_translation.shape != (t, 3) or t == 0:
+        raise DataError(f"{path}: rotations/root_translation have shapes {seq.rotations.shape}, "
+                        f"{seq.root_translation.shape}; expected (T, 24, 3, 3) and (T, 3) with T > 0")
+    return seq, h
+
+
+def load_prepared(cache_dir: str | Path | None = None) -> list[PreparedSequence]:
+    """All prepared sequences in ``cache_dir`` (default ``cache_dir("prepared")``), sorted by name.
+
+    Raises
+    ------
+    DataError
+        When the folder holds no prepared sequence, or a file is unreadable (naming it).
+    """
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir("prepared")
+    files = sorted(folder.glob("DANCE_*.npz"))
+    if not files:
+        raise DataError(f"{folder}: no prepared sequences (run `mdot data prepare --cache {folder}`)")
+    return [_read_npz(p)[0] for p in files]
+
+
+# ------------------------------------------------------------------------------------- whole dataset
+
+def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timing: str) -> dict:
+    ok = [e for e in entries if "frames" in e]
+    frames = sum(e["frames"] for e in ok)
+
+    def wmean(key, sub):
+        return float(sum(e[key][sub] * e["raw_frames"] for e in ok) / max(sum(e["raw_frames"] for e in ok), 1))
+
+    styles = {}
+    for style in sorted({e["style"] for e in ok}):
+        es = [e for e in ok if e["style"] == style]
+        s = {"sequences": len(es), "with_audio": sum(e["has_audio"] for e in es),
+             "frames": sum(e["frames"] for e in es), "seconds": sum(e["seconds"] for e in es)}
+        for when in ("before", "after"):
+            rs = [e["retiming"][when] for e in es if e.get("retiming") and when in e["retiming"]]
+            if rs:
+                tot = sum(r["dance_beats"] for r in rs)
+                s[f"beat_matching_{when}"] = sum(r["matched"] for r in rs) / tot if tot else float("nan")
+                s[f"chance_{when}"] = sum(r["chance_matched"] for r in rs) / tot if tot else float("nan")
+        warps = [e["retiming"]["warp"] for e in es if e.get("retiming") and "warp" in e["retiming"]]
+        if warps:
+            s["warp_rate_min"] = min(w["rate_min"] for w in warps)
+            s["warp_rate_max"] = max(w["rate_max"] for w in warps)
+            s["warp_rate_std_mean"] = float(np.mean([w["rate_std"] for w in warps]))
+            s["warp_shift_mean_abs_s"] = float(np.mean([w["shift_mean_abs_s"] for w in warps]))
+        styles[style] = s
+    total = {
+        "sequences": len(ok), "frames": frames, "seconds": frames / DANCE_FPS, "timing": timing,
+        "ik_bone_direction_error_deg": {"mean": wmean("ik_bone_direction_error_deg", "mean"),
+                                        "max": max((e["ik_bone_direction_error_deg"]["max"] for e in ok), default=float("nan"))},
+        "ik_mpjpe_cm": float(sum(e["ik_mpjpe_cm"] * e["raw_frames"] for e in ok) / max(sum(e["raw_frames"] for e in ok), 1)),
+        "ik_composite_direction_error_deg": {
+            k: float(sum(e["ik_composite_direction_error_deg"][k]["mean"] * e["raw_frames"] for e in ok)
+                     / max(sum(e["raw_frames"] for e in ok), 1))
+            for k in (ok[0]["ik_composite_direction_error_deg"] if ok else {})},
+        "styles": styles, "problems": problems, "elapsed_s": elapsed_s,
+    }
+    return {"total": total, "sequences": {e["name"]: e for e in entries}}
+
+
+def _work(args: tuple) -> tuple[str, dict | None, dict | None]:
+    folder, out_path, timing, config_dict, h = args
+    config = FeatureConfig.from_dict(config_dict)
+    try:
+        seq = load_sequence(folder)
+        prepared = prepare_sequence(seq, timing=timing, config=config)
+    except MdotError as exc:
+        return Path(folder).name, None, {"sequence": Path(folder).name, "error": str(exc)}
+    prepared.report["input_hash"] = h
+    save_prepared(Path(out_path), prepared, input_hash=h, config=config)
+    return prepared.name, prepared.report, None
+
+
+def prepare_dataset(data_dir: str | Path, cache_dir: str | Path | None = None, *, timing: str = "retimed",
+                    config: FeatureConfig | None = None, jobs: int = 1, progress: bool = True) -> dict:
+    """Prepare every sequence of ``data_dir`` into ``cache_dir``; returns the report (also written).
+
+    A sequence whose inputs, timing, feature config and code are unchanged since its cached file
+    was written is skipped (its stored report is reused). A bad sequence is reported under
+    ``problems`` and skipped; the others are still prepared. Cached files of sequences that fail
+    now are removed, so the cache never holds a stale fit.
+    """
+    if timing not in TIMINGS:
+        raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    config = config or FeatureConfig()
+    out = Path(cache_dir) if cache_dir is not None else default_cache_dir("prepared")
+    out.mkdir(parents=True, exist_ok=True)
+    folders = list_sequences(data_dir)
+    entries: dict[str, dict] = {}
+    problems: list[dict] = []
+    todo = []
+    skipped = 0
+    for folder in folders:
+        path = out / f"{folder.name}.npz"
+        h = input_hash(folder, timing=timing, config=config)
+        if path.is_file():
+            try:
+                cached, old = _read_npz(path)
+                if old == h:
+                    entries[folder.name] = cached.report
+                    skipped += 1
+                    continue
+            except DataError:
+                pass  # unreadable cache entry: prepared again
+        todo.append((str(folder), str(path), timing, config.to_dict(), h))
+    bar = tqdm(total=len(folders), initial=skipped, desc="prepare", unit="seq", disable=not progress)
+    if jobs > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker) as pool:
+            results = []
+            for r in pool.map(_work, todo):
+                results.append(r)
+                bar.update(1)
+    else:
+        results = []
+        for item in todo:
+            results.append(_work(item))
+            bar.update(1)
+    bar.close()
+    for (name, rep, prob), item in zip(results, todo):
+        if prob is not None:
+            problems.append(prob)
+            Path(item[1]).unlink(missing_ok=True)
+        else:
+            entries[name] = rep
+    order = [f.name for f in folders if f.name in entries]
+    report = _summarise([entries[n] for n in order], problems, time.perf_counter() - t0, timing)
+    report["total"]["skipped_unchanged"] = skipped
+    report["total"]["prepared_now"] = len(todo) - len(problems)
+    tmp = out / "report.json.part"
+    tmp.write_text(json.dumps(report, indent=1, allow_nan=True))
+    tmp.replace(out / "report.json")
+    return report
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
