@@ -1,0 +1,375 @@
+"""Turns one generated beat at a time into a continuous pose stream on the music's clock.
+
+Each beat the generator delivers 10 key poses for the coming inter-beat interval. The scheduler
+keeps them on a *content phase* axis ``phi`` measured in beats (key pose ``k`` of segment ``j``
+sits at ``phi = j + k / 10``), so the content is one continuous curve however the beats are
+timed. Playback is a monotonic, smooth map from stream time to phase:
+
+- every control tick the phase advances at a rate steered towards the next beat goal
+  ``phi(b) = a`` (``a = j`` for segment ``j``; with beat lock, the phase of the segment's
+  kinematic accent nearest ``j``), with a first-order smoothing of the rate, so an early or late
+  beat re-times the motion without a jump;
+- the phase never runs past the last key pose that exists: as the content runs out the rate
+  decays towards zero (the dancer slows down rather than jumps when a beat is late);
+- poses between key poses follow a Catmull-Rom curve built from slerps
+  (:func:`mdot_live.rotations.slerp`, Barry-Goldman's pyramid): it passes through every key pose
+  and its velocity is continuous, so the speed curve has no kinks between key poses that would
+  read as spurious dance beats; the root translation uses the same pyramid with linear blends;
+- when beats stop (none for ``idle_after_beats`` predicted intervals) the dance is blended into
+  an idle stance over ``fade_out_s``; when a beat arrives again the dance fades back in over
+  ``fade_in_s`` (at most one beat), restarting the phase on the new beat if fully idle.
+
+Beat lock (on by default): for each coming beat (centre phase ``c``) the scheduler looks for a
+kinematic accent, a strict local minimum of the mean joint speed over the key poses (forward
+kinematics, central differences, refined by a parabola), within half a beat of ``c`` among the
+key poses that exist, are not yet played and can be reached in time at under twice the tempo.
+The phase goal for that beat becomes the accent's phase, so the slowest instant of the motion (a
+dance beat in the paper's sense, section 5.6) lands on the music beat. When no reachable accent
+is known the previous beat's offset is kept (dancers accent consistently). Causality limits it:
+an accent later than the beat can only be aimed at when the tracker announces the beat early
+enough for the poses to exist beforehand.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from mdot_live import rotations as R
+from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
+
+__all__ = ["POSES_PER_BEAT", "Scheduler", "ScheduledPose", "idle_pose"]
+
+POSES_PER_BEAT = 10
+
+
+@dataclass
+class ScheduledPose:
+    """One pose on the stream clock.
+
+    Attributes
+    ----------
+    time_s : float
+        Stream time of the pose, seconds.
+    rotations : np.ndarray, shape (24, 3, 3)
+    root_translation : np.ndarray, shape (3,), metres
+    phase : float
+        Content phase in beats (``floor(phase)`` is the segment being danced).
+    dance_weight : float
+        1 dancing, 0 idle, in between while fading.
+    """
+
+    time_s: float
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    phase: float
+    dance_weight: float
+
+
+def _stance_axis_angle() -> np.ndarray:
+    aa = np.zeros((NUM_JOINTS, 3))
+    aa[JOINT_INDEX["left_shoulder"], 2] = -1.15  # arms down from the T-pose (left arm is +x)
+    aa[JOINT_INDEX["right_shoulder"], 2] = 1.15
+    aa[JOINT_INDEX["left_elbow"], 1] = 0.25
+    aa[JOINT_INDEX["right_elbow"], 1] = -0.25
+    return aa
+
+
+_STANCE = R.axis_angle_to_matrix(_stance_axis_angle())
+
+
+def idle_pose(time_s: float, root_translation: np.ndarray,
+              base_rotations: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The idle stance with a slow breathing sway at ``time_s``.
+
+    Parameters
+    ----------
+    time_s : float
+        Stream time, seconds (the sway is a function of it, so idle motion is deterministic).
+    root_translation : np.ndarray, shape (3,)
+        Where the pelvis stands, metres.
+    base_rotations : np.ndarray, shape (24, 3, 3), optional
+        The stance the sway is added to (local rotations); arms down from the rest pose if omitted.
+
+    Returns
+    -------
+    rotations : np.ndarray, shape (24, 3, 3) float32
+    root_translation : np.ndarray, shape (3,) float32
+    """
+    breath = np.sin(2.0 * np.pi * 0.25 * time_s)
+    sway = np.zeros((NUM_JOINTS, 3))
+    sway[JOINT_INDEX["spine3"], 0] = 0.03 * breath
+    sway[JOINT_INDEX["pelvis"], 1] = 0.04 * np.sin(2.0 * np.pi * 0.125 * time_s)
+    sway[JOINT_INDEX["left_shoulder"], 2] = 0.04 * breath
+    sway[JOINT_INDEX["right_shoulder"], 2] = -0.04 * breath
+    base = _STANCE if base_rotations is None else np.asarray(base_rotations, dtype=np.float64)
+    rot = base @ R.axis_angle_to_matrix(sway)
+    return rot.astype(np.float32), np.asarray(root_translation, dtype=np.float32)
+
+
+def _smoothstep(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class Scheduler:
+    """Beat-by-beat key poses in, a pose at any (increasing) stream time out. Thread-safe.
+
+    Parameters
+    ----------
+    beat_lock : bool
+        Steer each beat's kinematic accent onto the beat (otherwise key pose 0 lands on it).
+    idle_after_beats : float
+        Predicted intervals without a new beat after which the dance fades to idle.
+    fade_out_s, fade_in_s : float
+        Blend durations into and out of the idle stance (fade in is capped at one beat).
+    rate_smoothing_s : float
+        Time constant of the phase-rate smoothing (larger: softer re-timing).
+    content_margin_s : float
+        Time constant of the slow-down as the phase approaches the last key pose.
+    idle_root_translation : array, shape (3,)
+        Where the idle stance stands before the first beat, metres.
+    idle_rotations : array, shape (24, 3, 3), optional
+        The idle stance (e.g. the generator's start pose); arms down from the rest pose if omitted.
+    """
+
+    GOAL_HORIZON_BEATS = 0.15  # a beat goal closer than this is treated as reached
+
+    def __init__(self, *, beat_lock: bool = True, idle_after_beats: float = 2.0, fade_out_s: float = 1.0,
+                 fade_in_s: float = 0.5, rate_smoothing_s: float = 0.08, content_margin_s: float = 0.03,
+                 idle_root_translation=(0.0, 0.0, 0.0), idle_rotations: np.ndarray | None = None) -> None:
+        self.beat_lock = beat_lock
+        self.idle_after_beats = idle_after_beats
+        self.fade_out_s = fade_out_s
+        self.fade_in_s = fade_in_s
+        self.rate_smoothing_s = rate_smoothing_s
+        self.content_margin_s = content_margin_s
+        self._lock = threading.Lock()
+        # Key poses on the phase axis, with the mean joint speed at each (inf where unknown).
+        self._kf_phase = np.zeros(0)
+        self._kf_quat = np.zeros((0, NUM_JOINTS, 4))
+        self._kf_trans = np.zeros((0, 3))
+        self._kf_pos = np.zeros((0, NUM_JOINTS, 3))
+        self._kf_speed = np.zeros(0)
+        self.n_segments = 0
+        # Beat grid from the latest beat: segment `_grid_segment` starts at `_grid_time_s`.
+        self._grid_time_s: float | None = None
+        self._grid_segment = 0
+        self.interval_s = 0.5
+        self._offset = 0.0
+        # Current goal: phase `goal_phase` at stream time `goal_time_s` (grid beat `_goal_n`).
+        self.goal_time_s: float | None = None
+        self.goal_phase = 0.0
+        self._goal_n = 0
+        self.goals: list[tuple[float, float]] = []  # every goal set: (time_s, phase)
+        # Playback state.
+        self.phase = 0.0
+        self.rate = 0.0
+        self.weight = 0.0
+        self._t_prev: float | None = None
+        self._needs_anchor = True
+        self._idle_trans = np.asarray(idle_root_translation, dtype=np.float64)
+        self._idle_rot = None if idle_rotations is None else np.asarray(idle_rotations, dtype=np.float64)
+
+    # ------------------------------------------------------------------ input (worker thread)
+
+    def push(self, *, beat_time_s: float, interval_s: float, rotations: np.ndarray,
+             root_translation: np.ndarray, now_s: float | None = None) -> int:
+        """Queue the key poses of the interval starting at the beat ``beat_time_s``.
+
+        Parameters
+        ----------
+        beat_time_s : float
+            Stream time of the beat the poses start on (the tracker's prediction), seconds.
+        interval_s : float
+            Predicted duration of the interval, seconds (> 0).
+        rotations : np.ndarray, shape (10, 24, 3, 3)
+        root_translation : np.ndarray, shape (10, 3), metres
+        now_s : float, optional
+            Current stream time (default: the last control tick); beat lock only aims at accents
+            that playback can still reach in time.
+
+        Returns
+        -------
+        int
+            The segment's index (its start phase).
+        """
+        rotations = np.asarray(rotations, dtype=np.float64)
+        root_translation = np.asarray(root_translation, dtype=np.float64)
+        n = POSES_PER_BEAT
+        if rotations.shape != (n, NUM_JOINTS, 3, 3) or root_translation.shape != (n, 3):
+            raise ValueError(f"a beat needs rotations (10, 24, 3, 3) and root_translation (10, 3), got "
+                             f"{rotations.shape} and {root_translation.shape}")
+        if not (interval_s > 0 and np.isfinite(beat_time_s)):
+            raise ValueError(f"bad beat: time {beat_time_s} s, interval {interval_s} s")
+        if not (np.isfinite(rotations).all() and np.isfinite(root_translation).all()):
+            raise ValueError("a beat's poses contain NaN or infinite values")
+        pos, _ = forward_kinematics(rotations, root_translation)
+        quat = R.matrix_to_quaternion(rotations)
+        with self._lock:
+            j = self.n_segments
+            prev = self._kf_quat[-1] if len(self._kf_quat) else None
+            for k in range(n):  # each joint's quaternions on one hemisphere: short slerps
+                ref = quat[k - 1] if k else prev
+                if ref is not None:
+                    quat[k] *= np.where(np.sum(quat[k] * ref, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+            keep = self._kf_phase >= self.phase - 2.0  # drop content played long ago
+            self._kf_phase = np.concatenate([self._kf_phase[keep], j + np.arange(n) / n])
+            self._kf_quat = np.concatenate([self._kf_quat[keep], quat])
+            self._kf_trans = np.concatenate([self._kf_trans[keep], root_translation])
+            self._kf_pos = np.concatenate([self._kf_pos[keep], pos])
+            self._kf_speed = self._speeds()
+            self.n_segments += 1
+            if self.weight <= 0.0:
+                self._needs_anchor = True
+            self._grid_time_s = float(beat_time_s)
+            self._grid_segment = j
+            self.interval_s = float(interval_s)
+            now = self._t_prev if now_s is None else float(now_s)
+            self._set_goal(now if now is not None else float(beat_time_s) - interval_s)
+            return j
+
+    def beat_phase(self, segment: int) -> float:
+        """Content phase whose pose belongs on the beat segment ``segment`` starts on."""
+        with self._lock:
+            return float(segment + (self._offset if self.beat_lock else 0.0))
+
+    def _speeds(self) -> np.ndarray:
+        """Mean joint speed (metres per beat of phase) at each key pose; inf where not computable."""
+        ph = self._kf_phase
+        speed = np.full(len(ph), np.inf)
+        if len(ph) >= 3:
+            d_phase = 1.0 / POSES_PER_BEAT
+            ok = np.isclose(ph[2:] - ph[:-2], 2 * d_phase)  # both neighbours adjacent
+            sp = np.linalg.norm(self._kf_pos[2:] - self._kf_pos[:-2], axis=-1).mean(axis=-1) / (2 * d_phase)
+            speed[1:-1] = np.where(ok, sp, np.inf)
+        return speed
+
+    def _set_goal(self, now_s: float) -> None:
+        """Aim at the first grid beat at least GOAL_HORIZON_BEATS ahead of ``now_s`` (lock held)."""
+        d = self.interval_s
+        n = max(0, int(np.ceil((now_s + self.GOAL_HORIZON_BEATS * d - self._grid_time_s) / d)))
+        centre = self._grid_segment + n
+        goal_t = self._grid_time_s + n * d
+        if self.beat_lock:
+            accent = self._find_accent(centre, goal_t, now_s)
+            if accent is not None:
+                self._offset = accent - centre
+            phase = centre + self._offset
+        else:
+            phase = float(centre)
+        self._goal_n = n
+        self.goal_time_s, self.goal_phase = goal_t, phase
+        self.goals.append((goal_t, phase))
+
+    def _find_accent(self, centre: int, goal_t: float, now_s: float) -> float | None:
+        """Phase of the slowest strict local speed minimum within half a beat of ``centre`` that
+        playback can still reach by ``goal_t``; None when there is none (lock held)."""
+        ph, speed = self._kf_phase, self._kf_speed
+        lead_beats = max(goal_t - now_s, 0.0) / self.interval_s
+        # Sustainable: with the poses of beat c arriving `lead_beats` before it, an accent later
+        # than c + lead_beats - 0.1 would leave playback waiting for poses every beat.
+        hi = centre + lead_beats - 1.5 / POSES_PER_BEAT
+        lo = -np.inf
+        if not self._needs_anchor:
+            lo = self.phase + 0.05  # not yet played
+            hi = min(hi, self.phase + 2.0 * lead_beats)  # reachable at under twice the tempo
+        inner = np.zeros(len(ph), dtype=bool)
+        if len(ph) >= 3:
+            inner[1:-1] = ((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])
+                           & np.isfinite(speed[:-2]) & np.isfinite(speed[2:]))
+        cand = np.flatnonzero(inner & (ph >= centre - 0.5) & (ph < centre + 0.5) & (ph >= lo) & (ph <= hi))
+        if cand.size == 0:
+            return None
+        m = cand[np.argmin(speed[cand])]
+        s0, s1, s2 = speed[m - 1], speed[m], speed[m + 1]
+        curv = s0 - 2 * s1 + s2
+        shift = 0.5 * (s0 - s2) / curv if curv > 1e-12 else 0.0  # vertex of the parabola
+        return float(ph[m] + np.clip(shift, -0.5, 0.5) / POSES_PER_BEAT)
+
+    # ------------------------------------------------------------------ output (control thread)
+
+    def pose_at(self, time_s: float) -> ScheduledPose:
+        """Advance playback to ``time_s`` (stream seconds, non-decreasing) and return the pose there."""
+        with self._lock:
+            dt = 0.0 if self._t_prev is None else max(time_s - self._t_prev, 0.0)
+            self._t_prev = time_s
+            self._advance(time_s, dt)
+            return self._pose(time_s)
+
+    def _advance(self, t: float, dt: float) -> None:
+        has_content = len(self._kf_phase) > 0
+        d = self.interval_s
+        dancing = has_content and self._grid_time_s is not None and (
+            t < self._grid_time_s + d * self.idle_after_beats)
+        if dancing and self._needs_anchor:
+            # Start, or restart after idle (invisible: the dance weight is 0): the phase goes where
+            # the current goal puts it at tempo, within the content.
+            self._needs_anchor = False
+            self._set_goal(t)
+            self.phase = max(self._kf_phase[0], min(self.goal_phase - (self.goal_time_s - t) / d,
+                                                    self._kf_phase[-1]))
+            self.rate = 1.0 / d
+        if has_content and not self._needs_anchor:
+            # The rate chosen at the previous tick covers the time since; then choose the next one.
+            self.phase = min(self.phase + self.rate * dt, self._kf_phase[-1])
+            if t >= self.goal_time_s - self.GOAL_HORIZON_BEATS * d:
+                self._set_goal(t)  # this beat is (about) reached: aim at the next one
+            target = (self.goal_phase - self.phase) / max(self.goal_time_s - t, 1e-3)
+            target = min(max(target, 0.25 / d), 3.0 / d)
+            alpha = 1.0 - np.exp(-dt / self.rate_smoothing_s) if dt > 0 else 0.0
+            self.rate += (target - self.rate) * alpha
+            room = self._kf_phase[-1] - self.phase
+            self.rate = max(0.0, min(self.rate, room / self.content_margin_s))
+        if dancing:
+            fade_in = min(self.fade_in_s, d)
+            self.weight = min(1.0, self.weight + dt / fade_in) if fade_in > 0 else 1.0
+        else:
+            self.weight = max(0.0, self.weight - dt / self.fade_out_s) if self.fade_out_s > 0 else 0.0
+            if self.weight <= 0.0:
+                self._needs_anchor = True
+
+    def _dance_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Catmull-Rom (uniform knots) through the key poses at the current phase, by slerps."""
+        ph = self._kf_phase
+        last = len(ph) - 1
+        m = int(np.clip(np.searchsorted(ph, self.phase, side="right") - 1, 0, last))
+        if m == last:
+            return self._kf_quat[m], self._kf_trans[m]
+        u = float((self.phase - ph[m]) / (ph[m + 1] - ph[m]))
+        i = [max(m - 1, 0), m, m + 1, min(m + 2, last)]
+        q = [self._kf_quat[k] for k in i]
+        x = [self._kf_trans[k] for k in i]
+
+        def sl(a, b, w):
+            return R.slerp(a, b, np.full(NUM_JOINTS, w))
+
+        def li(a, b, w):
+            return (1.0 - w) * a + w * b
+
+        # Barry-Goldman pyramid with knots -1, 0, 1, 2 and u in [0, 1].
+        q01, q12, q23 = sl(q[0], q[1], u + 1.0), sl(q[1], q[2], u), sl(q[2], q[3], u - 1.0)
+        q012, q123 = sl(q01, q12, (u + 1.0) / 2.0), sl(q12, q23, u / 2.0)
+        x01, x12, x23 = li(x[0], x[1], u + 1.0), li(x[1], x[2], u), li(x[2], x[3], u - 1.0)
+        x012, x123 = li(x01, x12, (u + 1.0) / 2.0), li(x12, x23, u / 2.0)
+        return sl(q012, q123, u), li(x012, x123, u)
+
+    def _pose(self, t: float) -> ScheduledPose:
+        w = _smoothstep(self.weight)
+        if len(self._kf_phase) and w > 0.0:
+            q_dance, trans_dance = self._dance_pose()
+            if w >= 1.0:
+                self._idle_trans = np.asarray(trans_dance, dtype=np.float64).copy()
+                rot, trans = R.quaternion_to_matrix(q_dance), trans_dance
+            else:
+                rot_idle, trans_idle = idle_pose(t, self._idle_trans, self._idle_rot)
+                q_idle = R.matrix_to_quaternion(rot_idle.astype(np.float64))
+                rot = R.quaternion_to_matrix(R.slerp(q_idle, q_dance, np.full(NUM_JOINTS, w)))
+                trans = (1.0 - w) * trans_idle + w * trans_dance
+        else:
+            rot, trans = idle_pose(t, self._idle_trans, self._idle_rot)
+        return ScheduledPose(time_s=float(t), rotations=np.asarray(rot, dtype=np.float32),
+                             root_translation=np.asarray(trans, dtype=np.float32), phase=float(self.phase),
+                             dance_weight=float(w))
