@@ -99,6 +99,10 @@ def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> Path:
     buf = io.BytesIO()
     torch.save(ckpt.to_payload(), buf)
     payload = buf.getvalue()
+    try:  # refuse to write what load_checkpoint could not read back
+        torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001
+        raise CheckpointError(f"{path}: checkpoint holds objects other than tensors and plain values ({exc})") from exc
     header = _HEADER.pack(MAGIC, FORMAT_VERSION, len(payload), hashlib.sha256(payload).digest())
     tmp = path.with_name(path.name + ".part")
     with open(tmp, "wb") as fh:

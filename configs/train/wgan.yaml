@@ -1,0 +1,18 @@
+# Ablation (paper 5.3): OT and GW replaced by WGAN-GP critics (skeleton-graph conv critic of dances,
+# critic of music-dance pairs). Adam (0.5, 0.9) as usual for WGAN-GP; 5 critic steps per generator step.
+method: wgan
+seed: 0
+split: configs/split.yaml
+out_dir: runs/wgan
+threads: 1
+beats_per_sample: 4
+context_beats: 8
+batch_size: 128
+epochs: 150
+optimizer: adam
+lr: 0.0002
+n_critic: 5
+gp_weight: 10.0
+checkpoint_every: 10
+model:
+  noise_dim: 16

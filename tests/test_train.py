@@ -1,0 +1,184 @@
+"""The trainer (Algorithm 3) on tiny synthetic data: OT falls, resume is exact, DDP == one process."""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+import torch
+
+from mdot_live.checkpoint import load_checkpoint
+from mdot_live.errors import CheckpointError, ConfigError
+from mdot_live.generator import Generator
+from training import losses as L
+from training.train import (TrainConfig, Trainer, build_window_data, load_train_config, train, window_batch)
+
+from synthetic_beats import synthetic_segments
+
+TINY_MODEL = dict(local_dim=16, context_dim=16, latent_dim=16, decoder_dim=32, noise_dim=4)
+
+
+def tiny_config(tmp_path, **kw) -> TrainConfig:
+    base = dict(out_dir=str(tmp_path / "run"), batch_size=8, epochs=2, beats_per_sample=2, context_beats=3,
+                checkpoint_every=1, n_gen=3, model=dict(TINY_MODEL))
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def _segments():
+    return synthetic_segments(n_sequences=4, n_beats=20, motion_only=1)
+
+
+def test_windows_are_causal_and_canonical():
+    segs = _segments()
+    data = build_window_data(segs, beats_per_sample=2, context_beats=3)
+    assert data.gen_starts.min() >= 1
+    # motion-only sequences give real windows but no generated ones
+    assert sum(len(v) for v in data.data_starts.values()) > len(data.gen_starts)
+    b = window_batch(data, data.gen_starts[:5])
+    g = data.gen_starts[0]
+    # the generator's music for beat g is the interval that just ended (g - 1)
+    torch.testing.assert_close(b["music"][0, 0], data.music[g - 1])
+    torch.testing.assert_close(b["duration_s"][0, 0], data.duration_s[g])
+    # windows start in their own heading frame: the seed faces +z at the floor origin
+    fwd = b["seed_rotations"][:, 0, :, 2]
+    torch.testing.assert_close(fwd[:, 0], torch.zeros(5), atol=1e-5, rtol=0)
+    torch.testing.assert_close(b["seed_translation"][:, [0, 2]], torch.zeros(5, 2), atol=1e-6, rtol=0)
+    assert int(b["context_lengths"][0]) == 0  # the first beat of a sequence has no earlier beats
+
+
+def _fixed_ot(trainer: Trainer, seed: int = 123) -> float:
+    data = trainer.data
+    rng = np.random.default_rng(seed)
+    g = rng.choice(data.gen_starts, 32)
+    x = rng.choice(data.gen_starts, 32)
+    gb, xb = window_batch(data, g), window_batch(data, x)
+    noise = torch.randn(32, 2, trainer.model_config.noise_dim, generator=torch.Generator().manual_seed(seed))
+    with torch.no_grad():
+        rot, trans = trainer._generate(gb, noise)
+        c = lambda ra, ta, rb, tb: L.dance_cost_matrix(ra, ta, rb, tb, translation_weight=10.0)  # noqa: E731
+        a, b = slice(0, 16), slice(16, 32)
+        ot = L.unbiased_ot(c(rot[a], trans[a], xb["rotations"][a], xb["root_translation"][a]),
+                           c(rot[b], trans[b], xb["rotations"][a], xb["root_translation"][a]),
+                           c(rot[a], trans[a], xb["rotations"][b], xb["root_translation"][b]),
+                           c(rot[b], trans[b], xb["rotations"][b], xb["root_translation"][b]),
+                           c(rot[a], trans[a], rot[b], trans[b]),
+                           c(xb["rotations"][a], xb["root_translation"][a], xb["rotations"][b], xb["root_translation"][b]),
+                           eps=0.1, n_iter=30)
+    return float(ot.value)
+
+
+def test_ot_falls_on_synthetic_data(tmp_path):
+    cfg = tiny_config(tmp_path, batch_size=16)
+    data = build_window_data(_segments(), beats_per_sample=2, context_beats=3)
+    trainer = Trainer(cfg, data)
+    before = _fixed_ot(trainer)
+    for _ in range(8):
+        for gen_b, real_b, noise in trainer._batches(trainer.epoch):
+            out = trainer.train_step(gen_b, real_b, noise)
+            assert out.phase in ("theta", "f")
+            assert np.isfinite(out.gw)
+        trainer.epoch += 1
+    after = _fixed_ot(trainer)
+    assert after < 0.5 * before, (before, after)
+
+
+def test_resume_continues_exactly(tmp_path):
+    segs = _segments()
+    straight = train(tiny_config(tmp_path / "a", epochs=2), segments=segs, progress=False)
+    train(tiny_config(tmp_path / "b", epochs=1), segments=segs, progress=False)
+    resumed = train(tiny_config(tmp_path / "b", epochs=2), segments=segs, progress=False,
+                    resume=tmp_path / "b" / "run" / "last.pt")
+    wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+    meta = load_checkpoint(resumed).metadata
+    assert meta["epochs"] == 2 and meta["steps"] > 0
+    assert (tmp_path / "b" / "run" / "log.csv").read_text().count("\n") == meta["steps"] + 1
+    with pytest.raises(CheckpointError, match="no training state"):
+        train(tiny_config(tmp_path / "c", epochs=2), segments=segs, progress=False, resume=resumed)
+
+
+def test_checkpoint_runs_in_the_generator(tmp_path):
+    final = train(tiny_config(tmp_path, epochs=1), segments=_segments(), progress=False)
+    gen = Generator.load(final)
+    assert gen.styles == ["waltz", "tango", "cha-cha", "rumba"]
+    state = gen.init("rumba", seed=1)
+    beat, state = gen.step(state, np.zeros((10, 53), np.float32), 0.5)
+    assert beat.rotations.shape == (10, 24, 3, 3) and np.isfinite(beat.root_translation).all()
+    assert load_checkpoint(final).training_state is None  # the export drops the optimiser
+
+
+@pytest.mark.parametrize("method", ["lstm_l2", "wgan"])
+def test_baselines_train_and_export(tmp_path, method):
+    cfg = tiny_config(tmp_path, method=method, epochs=1, n_critic=2)
+    final = train(cfg, segments=_segments(), progress=False)
+    meta = load_checkpoint(final).metadata
+    assert meta["method"] == method and meta["steps"] >= 2
+    rows = (tmp_path / "run" / "log.csv").read_text().strip().splitlines()[1:]
+    assert all(np.isfinite(float(r.split(",")[5])) for r in rows)
+    Generator.load(final)
+
+
+def test_config_errors(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("method: mdot\nlearning_rate: 0.1\n")
+    with pytest.raises(ConfigError, match="learning_rate"):
+        load_train_config(bad)
+    with pytest.raises(ConfigError, match="unknown training method"):
+        TrainConfig(method="vae")
+    with pytest.raises(ConfigError, match="no such training config"):
+        load_train_config(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("name", ["mdot", "no_gw", "lstm_l2", "wgan"])
+def test_shipped_configs_load(name):
+    from mdot_live.paths import CONFIG_DIR
+
+    cfg = load_train_config(CONFIG_DIR / "train" / f"{name}.yaml")
+    assert cfg.batch_size == 128 and cfg.epochs == 150
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ddp_worker(rank: int, world: int, port: int, out_dir: str) -> None:
+    import os
+
+    os.environ.update(RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1",
+                      MASTER_PORT=str(port))
+    import torch.distributed as dist
+
+    from pathlib import Path
+
+    try:
+        train(tiny_config(Path(out_dir), epochs=1), segments=_segments(), progress=False)
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def test_ddp_two_processes_match_one(tmp_path):
+    import torch.multiprocessing as mp
+
+    mp.spawn(_ddp_worker, args=(2, _free_port(), str(tmp_path / "ddp")), nprocs=2, join=True)
+    single = train(tiny_config(tmp_path / "one", epochs=1), segments=_segments(), progress=False)
+    w2 = load_checkpoint(tmp_path / "ddp" / "run" / "final.pt")
+    w1 = load_checkpoint(single)
+    assert w2.metadata["processes"] == 2 and w1.metadata["processes"] == 1
+    assert w2.metadata["steps"] == w1.metadata["steps"] >= 2
+    # Same global batches -> the same losses step by step (OT and GW see the gathered batch) ...
+    rows1 = (tmp_path / "one" / "run" / "log.csv").read_text().strip().splitlines()[1:]
+    rows2 = (tmp_path / "ddp" / "run" / "log.csv").read_text().strip().splitlines()[1:]
+    assert len(rows1) == len(rows2)
+    for r1, r2 in zip(rows1, rows2):
+        v1 = [float(x) for x in r1.split(",")[3:6]]
+        v2 = [float(x) for x in r2.split(",")[3:6]]
+        np.testing.assert_allclose(v2, v1, rtol=2e-3, atol=1e-5)
+    # ... and the same weights, up to RMSprop's sign-of-noise steps on parameters without gradient
+    for k in w1.weights:
+        torch.testing.assert_close(w2.weights[k], w1.weights[k], rtol=0, atol=0.05)
