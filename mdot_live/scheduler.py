@@ -137,7 +137,7 @@ class Scheduler:
 
     GOAL_HORIZON_BEATS = 0.15  # a beat goal closer than this is treated as reached
 
-    def __init__(self, *, beat_lock: bool = True, idle_after_beats: float = 2.0, fade_out_s: float = 1.0,
+    def __init__(self, *, beat_lock: bool = True, idle_after_beats: float = 1.5, fade_out_s: float = 0.75,
                  fade_in_s: float = 0.5, rate_smoothing_s: float = 0.08, content_margin_s: float = 0.03,
                  idle_root_translation=(0.0, 0.0, 0.0), idle_rotations: np.ndarray | None = None) -> None:
         self.beat_lock = beat_lock

@@ -100,8 +100,8 @@ def test_beats_stopping_settle_to_idle_and_resume_within_two_beats():
     t = np.array([p.time_s for p in poses])
     w = np.array([p.dance_weight for p in poses])
     assert w[np.searchsorted(t, 4.0)] == 1.0
-    k_idle = np.searchsorted(t, 4.5 + 2 * period + 1.0 + 0.05)
-    assert w[k_idle] == 0.0  # faded out after two missed beats and the fade
+    k_idle = np.searchsorted(t, 4.5 + 1.5 * period + 0.75 + 0.05)
+    assert w[k_idle] == 0.0  # faded out after 1.5 missed beats and the fade
     rot, _ = idle_pose(t[k_idle], poses[k_idle].root_translation)
     np.testing.assert_allclose(poses[k_idle].rotations, rot, atol=1e-5)
     assert w[np.searchsorted(t, 9.0 + 2 * period)] == 1.0  # dancing again within two beats

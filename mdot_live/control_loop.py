@@ -1,0 +1,157 @@
+"""The fixed-rate control loop: one pose from the scheduler to every sink per tick.
+
+Tick ``k`` belongs to stream time ``k / rate_hz``. In real time a thread sleeps until each tick's
+deadline (``start_wall_s + k / rate_hz`` on ``time.perf_counter``), measures how late it woke
+(jitter), and counts an underrun when a deadline was missed by a whole period (the tick is then
+skipped rather than bunched). Without a clock (``--fast``), :meth:`ControlLoop.run_until` emits the
+ticks up to a stream time on the caller's thread, so a file-driven run is deterministic.
+
+Beat markers: the stream registers the content phase at which each beat's pose is due; the loop
+records the stream time at which the first pose at or past it leaves, for the latency figures.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mdot_live.scheduler import Scheduler, ScheduledPose
+
+__all__ = ["ControlLoop", "ControlStats", "MAX_RATE_HZ"]
+
+MAX_RATE_HZ = 200.0
+
+
+@dataclass
+class ControlStats:
+    """Counters of the control loop; ``jitter_s`` holds the most recent ``capacity`` wake-up delays."""
+
+    ticks: int = 0
+    underruns: int = 0
+    capacity: int = 60_000
+    jitter_s: deque = field(default_factory=deque)
+
+    def __post_init__(self) -> None:
+        self.jitter_s = deque(maxlen=self.capacity)
+
+    def jitter_percentile_ms(self, q: float) -> float:
+        """``q``-th percentile of the recorded wake-up delays, in milliseconds (nan when none)."""
+        if not self.jitter_s:
+            return float("nan")
+        return float(np.percentile(np.fromiter(self.jitter_s, dtype=np.float64), q) * 1e3)
+
+
+class ControlLoop:
+    """Fixed-rate pose emission from a :class:`Scheduler` to sinks.
+
+    Parameters
+    ----------
+    scheduler : Scheduler
+    sinks : list
+        Objects with ``send(rotations (24, 3, 3), root_translation (3,), time_s)``.
+    rate_hz : float
+        Ticks per second, up to 200 (default 50).
+    """
+
+    def __init__(self, scheduler: Scheduler, sinks: list, *, rate_hz: float = 50.0) -> None:
+        if not 0 < rate_hz <= MAX_RATE_HZ:
+            raise ValueError(f"control rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
+        self.scheduler = scheduler
+        self.sinks = list(sinks)
+        self.rate_hz = float(rate_hz)
+        self.period_s = 1.0 / self.rate_hz
+        self.stats = ControlStats()
+        self.next_tick = 0
+        self.last_pose: ScheduledPose | None = None
+        self._markers: deque = deque()  # (beat id, content phase) in increasing phase
+        self.marker_times: dict = {}  # beat id -> stream time at which its pose left
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.error: BaseException | None = None
+
+    # ------------------------------------------------------------------ shared
+
+    def add_marker(self, beat_id, phase: float) -> None:
+        """Record when the first pose at content phase >= ``phase`` leaves (thread-safe)."""
+        with self._lock:
+            self._markers.append((beat_id, float(phase)))
+
+    def tick(self, time_s: float, *, emitted_s: float | None = None) -> ScheduledPose:
+        """Emit the pose of stream time ``time_s`` to every sink.
+
+        ``emitted_s`` is the stream time it actually leaves (``time_s`` when not given).
+        """
+        pose = self.scheduler.pose_at(time_s)
+        for sink in self.sinks:
+            sink.send(pose.rotations, pose.root_translation, pose.time_s)
+        self.stats.ticks += 1
+        self.last_pose = pose
+        with self._lock:
+            while self._markers and pose.phase >= self._markers[0][1] - 1e-9 and pose.dance_weight > 0:
+                beat_id, _ = self._markers.popleft()
+                self.marker_times[beat_id] = time_s if emitted_s is None else emitted_s
+        return pose
+
+    # ------------------------------------------------------------------ fast (caller's thread)
+
+    def run_until(self, time_s: float) -> int:
+        """Emit every tick whose stream time is <= ``time_s``; returns how many were emitted."""
+        n = 0
+        while self.next_tick * self.period_s <= time_s + 1e-9:
+            self.tick(self.next_tick * self.period_s)
+            self.next_tick += 1
+            n += 1
+        return n
+
+    # ------------------------------------------------------------------ real time (own thread)
+
+    def start(self, start_wall_s: float) -> None:
+        """Start the real-time thread; stream time 0 is ``start_wall_s`` on ``time.perf_counter``."""
+        if self._thread is not None:
+            raise RuntimeError("control loop already started")
+        self.start_wall_s = float(start_wall_s)
+        # Ticks already past when the loop starts are not underruns: begin at the next one.
+        elapsed = time.perf_counter() - self.start_wall_s
+        self.next_tick = max(self.next_tick, int(np.ceil(elapsed * self.rate_hz)))
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="mdot-control", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                t_stream = self.next_tick * self.period_s
+                deadline = self.start_wall_s + t_stream
+                left = deadline - time.perf_counter()
+                if left > 0:
+                    if self._stop.wait(left):
+                        break
+                now = time.perf_counter()
+                late = now - deadline
+                if late >= self.period_s:  # missed at least one deadline: skip, don't bunch
+                    missed = int(late // self.period_s)
+                    self.stats.underruns += missed
+                    self.next_tick += missed
+                    t_stream = self.next_tick * self.period_s
+                    late -= missed * self.period_s
+                self.stats.jitter_s.append(max(late, 0.0))
+                self.tick(t_stream, emitted_s=now - self.start_wall_s)
+                self.next_tick += 1
+        except BaseException as exc:  # a failing sink stops the loop; the stream re-raises it
+            self.error = exc
+
+    def stop(self) -> None:
+        """Stop the thread (if running) and wait for it."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()

@@ -1,0 +1,280 @@
+"""The live pipeline end to end on synthetic sources, as fast as possible (``fast=True``).
+
+The generator here is a small stand-in with the contract's shapes (10 poses per beat, music
+``(10, dim)`` in), so these tests exercise features, tracker, scheduler, control loop and sinks
+without a trained checkpoint.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from mdot_live import rotations as R
+from mdot_live.audio_in import ArraySource, file_source
+from mdot_live.beats import OnlineBeatTracker
+from mdot_live.control_loop import ControlLoop
+from mdot_live.features import FeatureConfig
+from mdot_live.motion import load_npz
+from mdot_live.scheduler import Scheduler
+from mdot_live.sinks import Recorder
+from mdot_live.skeleton import JOINT_INDEX
+from mdot_live.stream import FeatureHistory, Performance, PerformanceConfig
+from mdot_live.synth import synth_music
+
+SR = 24000
+RATE_HZ = 50.0
+
+
+class FakeBeat:
+    def __init__(self, rotations, root_translation):
+        self.rotations, self.root_translation = rotations, root_translation
+
+
+class FakeGenerator:
+    """Contract-shaped stand-in: a sway whose size follows the music's onset strength."""
+
+    styles = ["waltz", "tango", "cha-cha", "rumba"]
+
+    def __init__(self) -> None:
+        self.feature_config = FeatureConfig()
+        self.source = "<fake>"
+        rot = np.repeat(np.eye(3)[None, None], 24, axis=1).repeat(2, axis=0)
+        trans = np.tile([0.0, 0.9, 0.0], (2, 1))
+        self.seed_poses = {s: (rot, trans) for s in self.styles}
+        self.calls: list[tuple[np.ndarray, float]] = []
+
+    def init(self, style: str, seed: int = 0) -> dict:
+        return {"style": style, "seed": seed, "beats": 0}
+
+    def step(self, state: dict, music: np.ndarray, interval_s: float):
+        assert music.shape == (10, self.feature_config.dim) and np.isfinite(music).all()
+        self.calls.append((music.copy(), interval_s))
+        j = state["beats"]
+        size = 0.6 + 0.2 * np.tanh(float(music[:, -1].mean()))
+        u = j + np.arange(10) / 10
+        swing = size * (np.cos(np.pi * u) + 0.1 * np.cos(2 * np.pi * u))
+        aa = np.zeros((10, 24, 3))
+        aa[:, JOINT_INDEX["left_shoulder"], 2] = -0.5 + swing
+        aa[:, JOINT_INDEX["right_shoulder"], 2] = 0.5 + swing
+        aa[:, JOINT_INDEX["pelvis"], 2] = 0.2 * swing
+        trans = np.tile([0.0, 0.9, 0.0], (10, 1))
+        trans[:, 0] = 0.05 * swing
+        beat = FakeBeat(R.axis_angle_to_matrix(aa).astype(np.float32), trans.astype(np.float32))
+        return beat, {**state, "beats": j + 1}
+
+
+class ListSink:
+    """Keeps every pose; counts open/close."""
+
+    def __init__(self, fail_after: int | None = None, interrupt_after: int | None = None) -> None:
+        self.poses, self.opened, self.closed = [], 0, 0
+        self.fail_after, self.interrupt_after = fail_after, interrupt_after
+
+    def __enter__(self):
+        self.opened += 1
+        return self
+
+    def __exit__(self, *exc):
+        self.closed += 1
+
+    def send(self, rotations, root_translation, time_s):
+        if self.fail_after is not None and len(self.poses) >= self.fail_after:
+            raise RuntimeError("sink broke")
+        if self.interrupt_after is not None and len(self.poses) >= self.interrupt_after:
+            raise KeyboardInterrupt
+        self.poses.append((time_s, rotations.copy(), root_translation.copy()))
+
+
+def tracker() -> OnlineBeatTracker:
+    return OnlineBeatTracker(FeatureConfig(), activation="onset", lead_frames=6)
+
+
+def perform(y, *, sinks=None, seed=0, beat_lock=True, style="cha-cha", source=None):
+    gen = FakeGenerator()
+    sink = ListSink()
+    src = source if source is not None else ArraySource(y, sr=SR, fast=True)
+    perf = Performance(src, gen, [sink] + list(sinks or []), tracker=tracker(),
+                       config=PerformanceConfig(style=style, seed=seed, beat_lock=beat_lock))
+    report = perf.run()
+    return report, sink, gen
+
+
+def music(bpm=120.0, duration_s=10.0, meter=4, seed=0):
+    return synth_music(bpm=bpm, meter=meter, duration_s=duration_s, sr=SR, seed=seed, start_s=0.5)
+
+
+def test_a_song_is_danced_deterministically_for_its_whole_duration():
+    m = music(duration_s=10.0)
+    r1, s1, g1 = perform(m.y)
+    r2, s2, _ = perform(m.y)
+    assert len(r1.beats) >= 12 and len(g1.calls) == len(r1.beats)
+    assert [b.time_s for b in r1.beats] == [b.time_s for b in r2.beats]
+    np.testing.assert_array_equal(np.stack([p[1] for p in s1.poses]), np.stack([p[1] for p in s2.poses]))
+    duration = len(m.y) / SR
+    assert abs(len(s1.poses) / RATE_HZ - duration) <= 1.0 / RATE_HZ
+    times = np.array([p[0] for p in s1.poses])
+    np.testing.assert_allclose(np.diff(times), 1.0 / RATE_HZ)
+    assert r1.dropped_blocks == 0 and r1.underruns == 0
+    # every beat's pose left the loop, no earlier than the tracker announced it
+    assert all(b.pose_s is not None and b.pose_s >= b.emitted_s - 1e-9 for b in r1.beats[1:-1])
+
+
+def test_the_generator_hears_only_the_music_up_to_each_announcement():
+    m = music(duration_s=6.0)
+    silent_tail = m.y.copy()
+    cut = int(4.0 * SR)
+    silent_tail[cut:] = 0.0
+    r_full, _, g_full = perform(m.y)
+    r_cut, _, g_cut = perform(silent_tail)
+    for b, (a, _), (c, _) in zip(r_full.beats, g_full.calls, g_cut.calls):
+        if b.block_end_s <= 4.0:  # announced before the audio differs: identical input
+            np.testing.assert_array_equal(a, c)
+
+
+def test_silence_is_idle_and_keeps_the_clock():
+    y = np.zeros(5 * SR, dtype=np.float32)
+    report, sink, gen = perform(y)
+    assert report.beats == [] and gen.calls == []
+    assert abs(len(sink.poses) / RATE_HZ - 5.0) <= 1.0 / RATE_HZ
+    assert report.style is None
+
+
+def test_white_noise_does_not_crash_and_keeps_the_clock(rng):
+    y = (0.3 * rng.standard_normal(6 * SR)).astype(np.float32)
+    report, sink, _ = perform(y)
+    assert abs(len(sink.poses) / RATE_HZ - 6.0) <= 1.0 / RATE_HZ
+    assert all(np.isfinite(p[1]).all() for p in sink.poses)
+
+
+def test_a_two_second_gap_idles_and_the_dance_picks_up_within_two_beats():
+    a, b = music(duration_s=8.0), music(duration_s=8.0, seed=1)
+    y = np.concatenate([a.y, np.zeros(2 * SR, np.float32), b.y])
+    gen = FakeGenerator()
+    src = ArraySource(y, sr=SR, fast=True)
+    perf = Performance(src, gen, [], tracker=tracker(), config=PerformanceConfig(style="cha-cha"))
+    w = []
+    original = perf.scheduler.pose_at
+    perf.scheduler.pose_at = lambda t: (lambda p: (w.append((t, p.dance_weight)), p)[1])(original(t))
+    report = perf.run()
+    t, weight = np.array(w).T
+    gap = (t > 8.0) & (t < 10.0)
+    assert weight[gap].min() == 0.0  # idle during the gap
+    resumed = [bt for bt in report.beats if bt.emitted_s > 10.0]
+    assert resumed, "no beat after the gap"
+    first = resumed[0]
+    k = np.searchsorted(t, first.time_s + 2 * first.interval_s)
+    assert weight[k] == 1.0
+
+
+def test_a_tempo_jump_from_90_to_130_bpm_is_followed():
+    m = synth_music(bpm=[(0.0, 90.0), (8.0, 130.0)], meter=4, duration_s=16.0, sr=SR, start_s=0.5)
+    report, sink, _ = perform(m.y)
+    late = [b for b in report.beats if b.emitted_s > 8.0 + 4 * 60 / 130 + 1.0]
+    assert late and np.median([b.interval_s for b in late]) == pytest.approx(60 / 130, rel=0.05)
+    assert abs(len(sink.poses) / RATE_HZ - 16.0) <= 1.0 / RATE_HZ
+
+
+def test_clipped_music_is_danced():
+    m = music(duration_s=8.0)
+    y = np.clip(2.0 * m.y, -1.0, 1.0)
+    assert np.mean(np.abs(y) == 1.0) > 0.001  # really clipped
+    report, sink, _ = perform(y)
+    assert len(report.beats) >= 4
+    assert all(np.isfinite(p[1]).all() for p in sink.poses)
+    assert abs(len(sink.poses) / RATE_HZ - 8.0) <= 1.0 / RATE_HZ
+
+
+@pytest.mark.parametrize("file_sr,channels", [(24000, 1), (44100, 2), (8000, 1), (96000, 2)])
+def test_files_of_any_rate_and_layout_are_danced_for_their_duration(tmp_path, file_sr, channels):
+    m = synth_music(bpm=120.0, meter=4, duration_s=6.0, sr=file_sr, start_s=0.5)
+    data = np.stack([m.y] * channels, axis=1) if channels > 1 else m.y
+    path = tmp_path / "song.wav"
+    sf.write(path, data, file_sr)
+    src = file_source(path, sr=SR, fast=True)
+    report, sink, _ = perform(None, source=src)
+    assert len(report.beats) >= 6
+    assert abs(len(sink.poses) / RATE_HZ - src.duration_s) <= 1.0 / RATE_HZ
+
+
+def test_ctrl_c_closes_the_sinks_and_keeps_the_recording(tmp_path):
+    m = music(duration_s=8.0)
+    rec = Recorder(tmp_path / "take.npz", rate_hz=RATE_HZ)
+    stopper = ListSink(interrupt_after=200)
+    gen = FakeGenerator()
+    perf = Performance(ArraySource(m.y, sr=SR, fast=True), gen, [rec, stopper], tracker=tracker(),
+                       config=PerformanceConfig(style="cha-cha"))
+    report = perf.run()
+    assert report.interrupted and stopper.closed == 1
+    motion = load_npz(tmp_path / "take.npz")
+    assert motion.num_frames == 201 and motion.fps == RATE_HZ  # the recorder got the tick before the stop
+    assert not (tmp_path / "take.npz.frames").exists()
+
+
+def test_a_failing_sink_stops_the_performance_and_closes_the_others():
+    m = music(duration_s=4.0)
+    good, bad = ListSink(), ListSink(fail_after=50)
+    perf = Performance(ArraySource(m.y, sr=SR, fast=True), FakeGenerator(), [good, bad], tracker=tracker(),
+                       config=PerformanceConfig(style="cha-cha"))
+    with pytest.raises(RuntimeError, match="sink broke"):
+        perf.run()
+    assert good.closed == 1 and bad.closed == 1
+
+
+def test_paced_run_uses_the_control_thread_and_keeps_the_clock():
+    m = music(duration_s=2.0)
+    report, sink, _ = perform(None, source=ArraySource(m.y, sr=SR, play=False))
+    assert report.ticks == len(sink.poses) > 0
+    # stream times of the ticks are on the control grid and cover the music
+    times = np.array([p[0] for p in sink.poses])
+    np.testing.assert_allclose(times * RATE_HZ, np.round(times * RATE_HZ), atol=1e-6)
+    assert times[-1] >= 2.0 - 3.0 / RATE_HZ
+    assert np.isfinite(report.jitter_p99_ms)
+
+
+def test_beat_lock_can_be_switched_off():
+    m = music(duration_s=6.0)
+    on, _, _ = perform(m.y, beat_lock=True)
+    off, _, _ = perform(m.y, beat_lock=False)
+    assert all(abs(b.phase - round(b.phase)) < 1e-9 for b in off.beats)
+    assert len(on.beats) == len(off.beats)
+
+
+def test_unknown_style_is_refused():
+    from mdot_live.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="salsa"):
+        Performance(ArraySource(np.zeros(SR, np.float32), sr=SR, fast=True), FakeGenerator(), [],
+                    tracker=tracker(), config=PerformanceConfig(style="salsa"))
+
+
+def test_auto_style_comes_from_the_tracker():
+    m = music(duration_s=8.0, meter=3, bpm=90.0)
+    report, _, _ = perform(m.y, style="auto")
+    assert report.style in FakeGenerator.styles
+    assert "auto" in report.style_note
+
+
+# --------------------------------------------------------------------------- parts
+
+
+def test_control_loop_emits_every_tick_up_to_a_time_and_marks_beats():
+    sched = Scheduler(beat_lock=False)
+    sink = ListSink()
+    loop = ControlLoop(sched, [sink], rate_hz=100.0)
+    assert loop.run_until(0.5) == 51
+    assert loop.run_until(0.5) == 0
+    with pytest.raises(ValueError, match="200"):
+        ControlLoop(sched, [], rate_hz=400.0)
+
+
+def test_feature_history_keeps_the_latest_frames_with_their_index(rng):
+    h = FeatureHistory(3, capacity=10)
+    all_frames = rng.standard_normal((57, 3)).astype(np.float32)
+    for k in range(0, 57, 4):
+        h.append(all_frames[k:k + 4])
+        np.testing.assert_array_equal(h.frames, all_frames[h.first_index:h.end_index])
+        assert h.end_index == min(k + 4, 57) and len(h.frames) >= min(10, h.end_index) - 4
+    h.append(rng.standard_normal((25, 3)).astype(np.float32))  # more than the capacity at once
+    assert h.end_index == 82 and len(h.frames) == 10
