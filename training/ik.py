@@ -52,11 +52,10 @@ __all__ = [
     "fit_points",
     "measure_segments",
     "observed_joints",
+    "synthesize_points",
 ]
 
 J = JOINT_INDEX
-AIM_COLLARS = True
-CHEST_FROM_HIPS = False
 
 # Point indices of the two chains and the midline (see the module docstring).
 CHAIN_A = {"shoulder": 3, "elbow": 4, "wrist": 6, "hand": 22, "hip": 7, "knee": 8, "ankle": 9, "heel": 10, "toe": 11}
@@ -65,9 +64,19 @@ HEAD = (0, 1)
 WAIST = 2
 
 _STRAIGHT_SIN = np.sin(np.radians(15.0))
-"""Below this bend (sin of the angle between the segments) a hinge axis is not trusted."""
-_FOOT_WEIGHT = 0.1
-"""Weight of ``foot x thigh`` in the knee hinge axis (dominates only for a nearly straight leg)."""
+"""Above this bend (sin of the angle between the segments) a hinge axis is used as it is."""
+_LOOSE_SIN = np.sin(np.radians(5.0))
+"""Below this bend a knee's hinge axis comes from the foot alone (blended in between)."""
+WAIST_HEIGHT_M = 0.154
+"""Mean distance of the waist point (2) above the hip midpoint over the dataset; in the rest pose
+the waist lies this far straight above the hip midpoint (pelvis frame)."""
+HEEL_REST_M = np.array([0.0, -0.07, -0.08])
+"""Heel point relative to the ankle in the rest pose (ankle frame; 0.106 m, the data's mean
+ankle-heel distance is 0.122 m): fixes the neutral foot roll."""
+_CHEST_ITERATIONS = 3
+"""Corrections of the chest orientation towards the observed trunk direction."""
+HAND_REST_DISTANCE_M = 0.05
+"""Distance of the hand point from the wrist in :func:`synthesize_points`."""
 
 
 @dataclass(frozen=True)
@@ -337,19 +346,53 @@ def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "s
     G[:] = np.eye(3)
     ex, ey = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
 
-    # Pelvis and chest.
+    # Pelvis: hip line exact, waist above the hip midpoint.
     hip_l, hip_r = P(L["hip"]), P(Rt["hip"])
     sh_l, sh_r = P(L["shoulder"]), P(Rt["shoulder"])
     mid_hip, mid_sh = 0.5 * (hip_l + hip_r), 0.5 * (sh_l + sh_r)
     waist = P(WAIST)
-    G[:, 0] = _two_vector(hip_l - hip_r, waist - mid_hip, ex, ey)
-    g_chest = _two_vector(sh_l - sh_r, mid_sh - (mid_hip if CHEST_FROM_HIPS else waist), ex, ey)
-    third = _power(_local(g_chest, G[:, 0]), 1.0 / 3.0)
-    G[:, J["spine1"]] = G[:, 0] @ third
-    G[:, J["spine2"]] = G[:, J["spine1"]] @ third
-    G[:, J["spine3"]] = G[:, J["spine2"]] @ third
-    for c in ("left_collar", "right_collar", "neck"):
-        G[:, J[c]] = G[:, J["spine3"]]
+    head_obs = 0.5 * (P(HEAD[0]) + P(HEAD[1]))
+    rest_mid_hip = 0.5 * (rest_pos[J["left_hip"]] + rest_pos[J["right_hip"]])
+    rest_mid_sh = 0.5 * (rest_pos[J["left_shoulder"]] + rest_pos[J["right_shoulder"]])
+    rest_waist = rest_mid_hip + WAIST_HEIGHT_M * ey
+    G[:, 0] = _two_vector(hip_l - hip_r, waist - mid_hip, rest_pos[J["left_hip"]] - rest_pos[J["right_hip"]], ey)
+
+    # Scale (performer / canonical) from the limb bones; root from the hip midpoint.
+    obs = observed_joints(p, pmap)
+    num = den = 0.0
+    for _, a, b in _BONES[:-2]:
+        num += np.linalg.norm(obs[b] - obs[a], axis=-1).sum()
+        den += len(p) * np.linalg.norm(rest_pos[b] - rest_pos[a])
+    scale = num / den
+    root = mid_hip / scale - np.einsum("tij,j->ti", G[:, 0], rest_mid_hip)
+
+    # Chest: shoulder line and mid-shoulder above the waist, then turned until the fit's trunk
+    # (hip midpoint -> shoulder midpoint) points where the observed one does. The three spine
+    # joints share the pelvis -> chest rotation equally. Collars aim their bone at the observed
+    # shoulders, the neck at the head markers' midpoint (smallest rotation from the rest bone).
+    rot = lambda j, v: np.einsum("tij,tj->ti", G[:, j], np.broadcast_to(v, root.shape))
+    g_chest = _two_vector(sh_l - sh_r, mid_sh - waist,
+                          rest_pos[J["left_shoulder"]] - rest_pos[J["right_shoulder"]], rest_mid_sh - rest_waist)
+    trunk_obs = (mid_sh - mid_hip) / scale
+    for it in range(_CHEST_ITERATIONS + 1):
+        third = _power(_local(g_chest, G[:, 0]), 1.0 / 3.0)
+        G[:, J["spine1"]] = G[:, 0] @ third
+        G[:, J["spine2"]] = G[:, J["spine1"]] @ third
+        G[:, J["spine3"]] = G[:, J["spine2"]] @ third
+        chest_pos = root + rot(0, off[J["spine1"]]) + rot(J["spine1"], off[J["spine2"]]) + rot(J["spine2"], off[J["spine3"]])
+        g9 = G[:, J["spine3"]]
+        fk_sh = []
+        for joint, child, target in (("left_collar", "left_shoulder", sh_l), ("right_collar", "right_shoulder", sh_r),
+                                     ("neck", "head", head_obs)):
+            base = chest_pos + rot(J["spine3"], off[J[joint]])
+            want = np.einsum("tji,tj->ti", g9, target / scale - base)
+            G[:, J[joint]] = g9 @ R.rotation_between(np.broadcast_to(_unit(off[J[child]]), want.shape), want)
+            fk_sh.append(base + rot(J[joint], off[J[child]]))
+        if it == _CHEST_ITERATIONS:
+            break
+        trunk_fk = 0.5 * (fk_sh[0] + fk_sh[1]) - mid_hip / scale
+        g_chest = R.rotation_between(trunk_fk, trunk_obs) @ g_chest
+    G[:, J["head"]] = G[:, J["neck"]]
 
     pelvis_fwd = G[:, 0, :, 2]
     chest_fwd = G[:, J["spine3"], :, 2]
@@ -360,13 +403,16 @@ def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "s
         bend = np.cross(_unit(thigh), _unit(shin))
         along = np.cross(_unit(foot), _unit(thigh))
         along = np.where((np.linalg.norm(along, axis=-1) > 0.2)[:, None], along, np.cross(pelvis_fwd, _unit(thigh)))
-        bend = np.where(((bend * along).sum(-1) > 0)[:, None], bend, 0.0)  # hyperextension: no hinge info
-        hinge = bend + _FOOT_WEIGHT * _unit(along)
+        # Bent knee: its own hinge axis; straight or hyperextended: the foot's; blended in between.
+        w = np.clip((np.linalg.norm(bend, axis=-1) - _LOOSE_SIN) / (_STRAIGHT_SIN - _LOOSE_SIN), 0.0, 1.0)
+        hyper = ((bend * along).sum(-1) < 0) & (np.linalg.norm(bend, axis=-1) < _STRAIGHT_SIN)
+        w = np.where(hyper, 0.0, w)
+        hinge = w[:, None] * _unit(bend) + (1.0 - w[:, None]) * _unit(along)
         jh, jk, ja, jf = J[f"{side}_hip"], J[f"{side}_knee"], J[f"{side}_ankle"], J[f"{side}_foot"]
         G[:, jh] = _two_vector(thigh, hinge, off[jk], ex)
         G[:, jk] = _two_vector(shin, hinge, off[ja], ex)
         foot_normal = np.cross(foot, heel - ankle)
-        G[:, ja] = _two_vector(foot, foot_normal, off[jf], ex)
+        G[:, ja] = _two_vector(foot, foot_normal, off[jf], np.cross(off[jf], HEEL_REST_M))
         G[:, jf] = G[:, ja]
         # Arms.
         sh, el, wr, hand = P(m["shoulder"]), P(m["elbow"]), P(m["wrist"]), P(m["hand"])
@@ -389,34 +435,6 @@ def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "s
         G[:, jw] = G[:, je] @ R.axis_angle_to_matrix(axis_rest[None] * twist[:, None])
         G[:, jhd] = G[:, jw]
 
-    head_obs = 0.5 * (P(HEAD[0]) + P(HEAD[1]))
-
-    # Scale (performer / canonical) from the limb bones; root from the hip midpoint.
-    obs = observed_joints(p, pmap)
-    num = den = 0.0
-    for _, a, b in _BONES[:-2]:
-        num += np.linalg.norm(obs[b] - obs[a], axis=-1).sum()
-        den += len(p) * np.linalg.norm(rest_pos[b] - rest_pos[a])
-    scale = num / den
-    hip_off = 0.5 * (rest_pos[J["left_hip"]] + rest_pos[J["right_hip"]])
-    root = mid_hip / scale - np.einsum("tij,j->ti", G[:, 0], hip_off)
-
-    # Collars aim their bone at the observed shoulders, the neck at the head markers' midpoint:
-    # the smallest rotation (no twist) from the rest bone, in the chest frame.
-    rot = lambda j, v: np.einsum("tij,tj->ti", G[:, j], v)
-    chest_pos = (root + rot(0, np.broadcast_to(off[J["spine1"]], root.shape))
-                 + rot(J["spine1"], np.broadcast_to(off[J["spine2"]], root.shape))
-                 + rot(J["spine2"], np.broadcast_to(off[J["spine3"]], root.shape)))
-    g9 = G[:, J["spine3"]]
-    for joint, child, target in (("left_collar", "left_shoulder", sh_l), ("right_collar", "right_shoulder", sh_r),
-                                 ("neck", "head", head_obs)):
-        if joint.endswith("collar") and not AIM_COLLARS:
-            continue
-        base = chest_pos + rot(J["spine3"], np.broadcast_to(off[J[joint]], root.shape))
-        want = np.einsum("tji,tj->ti", g9, target / scale - base)
-        G[:, J[joint]] = g9 @ R.rotation_between(np.broadcast_to(_unit(off[J[child]]), want.shape), want)
-    G[:, J["head"]] = G[:, J["neck"]]
-
     local = np.empty_like(G)
     local[:, 0] = G[:, 0]
     for j in range(1, NUM_JOINTS):
@@ -427,6 +445,44 @@ def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "s
     mpjpe = float(np.mean([np.linalg.norm(pos_m[:, j] - o, axis=-1).mean() for j, o in obs.items()]) * 100.0)
     return IKResult(rotations=local.astype(np.float32), root_translation=root.astype(np.float32), scale=float(scale),
                     point_map=pmap, positions_m=pos_m, bone_errors_deg=errs, mpjpe_cm=mpjpe)
+
+
+def synthesize_points(rotations: np.ndarray, root_translation: np.ndarray, *, offsets: np.ndarray | None = None,
+                      left_is_chain_a: bool = False, units_per_m: float = 100.0) -> np.ndarray:
+    """The 23-point layout of a pose sequence on the skeleton (the forward model of the IK).
+
+    Joints give the hips, knees, ankles, toes (foot joints), shoulders, elbows, wrists and the head
+    (midpoint of markers 0 and 1, 5 cm either side); the heel is :data:`HEEL_REST_M` in the ankle
+    frame, the waist :data:`WAIST_HEIGHT_M` above the hip midpoint in the pelvis frame, the hand
+    point 5 cm from the wrist across the forearm, the forearm points halfway down the forearm.
+
+    Returns
+    -------
+    points : array, shape (T, 23, 3), in units with ``units_per_m`` per metre
+    """
+    off = rest_offsets() if offsets is None else np.asarray(offsets, dtype=np.float64)
+    pos, glob = forward_kinematics(np.asarray(rotations, np.float64), np.asarray(root_translation, np.float64),
+                                   offsets=off)
+    T = len(pos)
+    p = np.zeros((T, 23, 3))
+    rot = lambda j, v: np.einsum("tij,j->ti", glob[:, j], np.asarray(v, float))
+    left, right = (CHAIN_A, CHAIN_B) if left_is_chain_a else (CHAIN_B, CHAIN_A)
+    for side, m in (("left", left), ("right", right)):
+        for part, joint in (("hip", "hip"), ("knee", "knee"), ("ankle", "ankle"), ("toe", "foot"),
+                            ("shoulder", "shoulder"), ("elbow", "elbow"), ("wrist", "wrist")):
+            p[:, m[part]] = pos[:, J[f"{side}_{joint}"]]
+        p[:, m["heel"]] = pos[:, J[f"{side}_ankle"]] + rot(J[f"{side}_ankle"], HEEL_REST_M)
+        axis = _unit(off[J[f"{side}_wrist"]])
+        hinge = np.array([0.0, -1.0, 0.0]) if side == "left" else np.array([0.0, 1.0, 0.0])
+        ref = _unit(hinge - (hinge @ axis) * axis)
+        p[:, m["hand"]] = pos[:, J[f"{side}_wrist"]] + rot(J[f"{side}_wrist"], HAND_REST_DISTANCE_M * ref)
+        forearm = 5 if m is CHAIN_A else 21
+        p[:, forearm] = 0.5 * (pos[:, J[f"{side}_elbow"]] + pos[:, J[f"{side}_wrist"]])
+    mid_hip = 0.5 * (pos[:, J["left_hip"]] + pos[:, J["right_hip"]])
+    p[:, WAIST] = mid_hip + rot(0, [0.0, WAIST_HEIGHT_M, 0.0])
+    p[:, HEAD[0]] = pos[:, J["head"]] + rot(J["head"], [0.05, 0.0, 0.0])
+    p[:, HEAD[1]] = pos[:, J["head"]] - rot(J["head"], [0.05, 0.0, 0.0])
+    return p * units_per_m
 
 
 def _main() -> None:  # pragma: no cover - provenance of skeleton.CANONICAL_BONE_LENGTHS_M
