@@ -11,11 +11,15 @@ performance calls on Ctrl-C and on errors.
 - :class:`StatusLine`: one self-overwriting line (tempo, beats, latency, dropped blocks).
 - :func:`open_sim_sink` / :func:`open_robot_sink`: the ROBOT part's ``sim.sink.SimSink`` and
   ``robot.sink.RobotSink`` built from a profile name, port and options.
+- :class:`BackgroundSink`: runs a slow sink (the simulator steps physics, a robot waits on the
+  bus) on its own thread, always with the newest pose, so the control loop keeps its rate; poses
+  it had no time for are counted, not queued.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import TextIO
@@ -26,7 +30,7 @@ from mdot_live.errors import MdotError
 from mdot_live.motion import Motion, save_npz
 from mdot_live.skeleton import NUM_JOINTS
 
-__all__ = ["Recorder", "StatusLine", "open_robot_sink", "open_sim_sink", "render_recording"]
+__all__ = ["BackgroundSink", "Recorder", "StatusLine", "open_robot_sink", "open_sim_sink", "render_recording"]
 
 _ROW = NUM_JOINTS * 9 + 3  # float32 values per recorded pose: rotations then root translation
 
@@ -184,3 +188,101 @@ def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: f
     except ImportError as exc:
         raise MdotError(f"the robot output is not available ({exc})") from exc
     return RobotSink(profile=profile, port=port, control_rate_hz=rate_hz)
+
+
+class BackgroundSink:
+    """A sink driven from its own thread with the latest pose (open, send and close all run there).
+
+    Parameters
+    ----------
+    sink : object
+        Any pose sink (``open``/``send``/``close``).
+    name : str
+        Thread name, for debugging.
+
+    Attributes
+    ----------
+    sent : int
+        Poses the inner sink received.
+    skipped : int
+        Poses replaced by a newer one before the inner sink was free.
+
+    An exception in the inner sink is raised again by the next :meth:`send` (stopping the control
+    loop) and by :meth:`close`.
+    """
+
+    def __init__(self, sink, *, name: str = "mdot-sink") -> None:
+        self.sink = sink
+        self.name = name
+        self.sent = 0
+        self.skipped = 0
+        self.error: BaseException | None = None
+        self._slot = None
+        self._cv = threading.Condition()
+        self._closing = False
+        self._opened = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def open(self) -> "BackgroundSink":
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+            self._thread.start()
+            self._opened.wait()
+            self._raise()
+        return self
+
+    def _raise(self) -> None:
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
+
+    def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
+        self._raise()
+        with self._cv:
+            if self._slot is not None:
+                self.skipped += 1
+            self._slot = (rotations, root_translation, time_s)
+            self._cv.notify()
+
+    def _run(self) -> None:
+        try:
+            self.sink.open()
+        except BaseException as exc:
+            self.error = exc
+            self._opened.set()
+            return
+        self._opened.set()
+        try:
+            while True:
+                with self._cv:
+                    while self._slot is None and not self._closing:
+                        self._cv.wait()
+                    item, self._slot = self._slot, None
+                    if item is None:  # closing and nothing left to send
+                        break
+                self.sink.send(*item)
+                self.sent += 1
+        except BaseException as exc:
+            self.error = exc
+        finally:
+            try:
+                self.sink.close()
+            except BaseException as exc:
+                self.error = self.error or exc
+
+    def close(self) -> None:
+        """Send the last pose, close the inner sink (on its thread) and wait for it."""
+        if self._thread is None:
+            return
+        with self._cv:
+            self._closing = True
+            self._cv.notify()
+        self._thread.join()
+        self._thread = None
+        self._raise()
+
+    def __enter__(self) -> "BackgroundSink":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()

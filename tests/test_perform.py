@@ -1,11 +1,35 @@
-"""The ``mdot demo`` and ``mdot perform`` commands, run end to end on short inputs."""
+"""The ``mdot demo``, ``mdot perform`` and ``mdot devices`` commands, end to end on short inputs."""
 
 from __future__ import annotations
 
-import numpy as np
+import sys
 
+import numpy as np
+import pytest
+import soundfile as sf
+
+from mdot_live import generator as generator_module
 from mdot_live.cli import main
 from mdot_live.motion import load_npz
+from mdot_live.synth import synth_music
+from test_audio_in import fake_sounddevice
+from test_stream import FakeGenerator
+
+SR = 24000
+
+
+@pytest.fixture
+def fake_generator(monkeypatch):
+    """``Generator.load`` returns the contract-shaped stand-in (no trained checkpoint needed)."""
+    monkeypatch.setattr(generator_module.Generator, "load", classmethod(lambda cls, path=None: FakeGenerator()))
+
+
+@pytest.fixture
+def song(tmp_path):
+    m = synth_music(bpm=120.0, meter=4, duration_s=6.0, sr=44100, start_s=0.5)
+    path = tmp_path / "song.wav"
+    sf.write(path, np.stack([m.y, m.y], axis=1), 44100)
+    return path
 
 
 def test_demo_writes_music_and_a_readable_motion(tmp_path):
@@ -17,3 +41,65 @@ def test_demo_writes_music_and_a_readable_motion(tmp_path):
     assert np.isfinite(motion.rotations).all()
     # the sway must actually move
     assert np.ptp(motion.root_translation[:, 0]) > 0.05
+
+
+def perform_args(song, out, *extra):
+    return ["perform", "--input", str(song), "--fast", "--output", "record", "--record", str(out),
+            "--no-video", "--tracker", "onset", "--quiet", "--style", "cha-cha", *extra]
+
+
+def test_perform_records_a_file_for_its_whole_duration_deterministically(fake_generator, song, tmp_path, capsys):
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    assert main(perform_args(song, a)) == 0
+    assert main(perform_args(song, b)) == 0
+    out = capsys.readouterr().out
+    assert "beats danced" in out and "model step" in out
+    ma, mb = load_npz(a), load_npz(b)
+    assert ma.fps == 50.0 and abs(ma.num_frames / ma.fps - 6.0) <= 1 / 50
+    np.testing.assert_array_equal(ma.rotations, mb.rotations)
+    assert np.ptp(ma.root_translation[:, 0]) > 0.01  # it danced, not only idled
+
+
+def test_perform_without_beat_lock_runs(fake_generator, song, tmp_path):
+    assert main(perform_args(song, tmp_path / "c.npz", "--no-beat-lock", "--rate", "100")) == 0
+    assert load_npz(tmp_path / "c.npz").fps == 100.0
+
+
+def test_unreadable_file_is_a_clear_error(fake_generator, tmp_path, capsys):
+    bad = tmp_path / "noise.mp3"
+    bad.write_bytes(b"\x00\x01 definitely not an mp3")
+    assert main(perform_args(bad, tmp_path / "x.npz")) == 1
+    assert "noise.mp3" in capsys.readouterr().err
+
+
+def test_missing_and_busy_microphones_are_clear_errors(fake_generator, monkeypatch, tmp_path, capsys):
+    args = ["perform", "--input", "mic", "--output", "record", "--record", str(tmp_path / "m.npz"),
+            "--no-video", "--quiet", "--tracker", "onset", "--style", "rumba"]
+    monkeypatch.setitem(sys.modules, "sounddevice", fake_sounddevice())
+    assert main(args + ["--device", "7"]) == 1
+    assert "no audio input device 7" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "sounddevice", fake_sounddevice(busy=True))
+    assert main(args + ["--device", "0"]) == 1
+    assert "busy" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra,message", [(["--rate", "500"], "--rate"),
+                                           (["--no-record"], "conflicts")])
+def test_bad_options_are_refused(fake_generator, song, tmp_path, capsys, extra, message):
+    assert main(perform_args(song, tmp_path / "y.npz", *extra)) == 1
+    assert message in capsys.readouterr().err
+
+
+def test_devices_lists_inputs_and_outputs(monkeypatch, capsys):
+    sd = fake_sounddevice()
+    sd.default = type("Default", (), {"device": [0, -1]})()
+    monkeypatch.setitem(sys.modules, "sounddevice", sd)
+    assert main(["devices"]) == 0
+    out = capsys.readouterr().out
+    assert "Fake Mic" in out and "in 2ch" in out and "44100 Hz" in out
+
+
+def test_devices_without_portaudio_says_so(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "sounddevice", None)
+    assert main(["devices"]) == 1
+    assert "PortAudio" in capsys.readouterr().err

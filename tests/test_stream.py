@@ -72,12 +72,18 @@ class ListSink:
         self.poses, self.opened, self.closed = [], 0, 0
         self.fail_after, self.interrupt_after = fail_after, interrupt_after
 
-    def __enter__(self):
+    def open(self):
         self.opened += 1
         return self
 
-    def __exit__(self, *exc):
+    def close(self):
         self.closed += 1
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, *exc):
+        self.close()
 
     def send(self, rotations, root_translation, time_s):
         if self.fail_after is not None and len(self.poses) >= self.fail_after:
@@ -278,3 +284,33 @@ def test_feature_history_keeps_the_latest_frames_with_their_index(rng):
         assert h.end_index == min(k + 4, 57) and len(h.frames) >= min(10, h.end_index) - 4
     h.append(rng.standard_normal((25, 3)).astype(np.float32))  # more than the capacity at once
     assert h.end_index == 82 and len(h.frames) == 10
+
+
+def test_background_sink_sends_the_newest_pose_and_reraises_errors():
+    import threading
+
+    from mdot_live.sinks import BackgroundSink
+
+    gate = threading.Event()
+
+    class Slow(ListSink):
+        def send(self, rotations, root_translation, time_s):
+            gate.wait(5.0)
+            super().send(rotations, root_translation, time_s)
+
+    inner = Slow()
+    bg = BackgroundSink(inner)
+    rot, trans = np.eye(3)[None].repeat(24, 0), np.zeros(3)
+    with bg:
+        for k in range(20):  # the inner sink is stuck on the first pose meanwhile
+            bg.send(rot, trans, k / 50)
+        gate.set()
+    assert inner.opened == inner.closed == 1
+    assert inner.poses[-1][0] == 19 / 50  # the last pose always arrives
+    assert bg.sent == len(inner.poses) and bg.sent + bg.skipped == 20
+
+    broken = BackgroundSink(ListSink(fail_after=0))
+    broken.open()
+    broken.send(rot, trans, 0.0)
+    with pytest.raises(RuntimeError, match="sink broke"):
+        broken.close()

@@ -1,0 +1,158 @@
+"""``mdot perform``: dance live to the demo music, a microphone or a file.
+
+With no arguments: the built-in demo music, the shipped checkpoint, the simulator (headless), a
+recording (``.npz`` and ``.bvh``) and a stick-figure video rendered at the end. Ctrl-C stops
+cleanly: the outputs are closed (servos eased to rest, torque off) and the recording is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+STYLES = ("auto", "waltz", "tango", "cha-cha", "rumba")
+OUTPUTS = ("sim", "robot", "record")
+# Demo music per style: (beats per bar, tempo in BPM), typical ballroom tempi.
+DEMO_MUSIC = {"waltz": (3, 87.0), "tango": (4, 128.0), "cha-cha": (4, 120.0), "rumba": (4, 104.0)}
+DEMO_DEFAULT_STYLE = "cha-cha"
+
+
+def add_perform_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``mdot perform`` (``mdot demo`` runs them on their defaults)."""
+    p.add_argument("--input", default="demo", help="demo (built-in music), mic, or an audio file (wav/flac/mp3)")
+    p.add_argument("--fast", action="store_true", help="file or demo input as fast as possible (no pacing, no sound)")
+    p.add_argument("--device", default=None, help="input device index or name for --input mic (see `mdot devices`)")
+    p.add_argument("--style", choices=STYLES, default="auto", help="dance style (auto: from the music)")
+    p.add_argument("--output", action="append", choices=OUTPUTS, default=None,
+                   help="where the dance goes, repeatable (default: sim); a recording is always made "
+                        "unless --no-record")
+    p.add_argument("--profile", default="op3", help="robot profile name or YAML path (default: op3)")
+    p.add_argument("--port", default=None, help="serial port of the robot for --output robot")
+    p.add_argument("--gui", action="store_true", help="show the simulator window")
+    p.add_argument("--record", type=Path, default=Path("out/perform/performance.npz"),
+                   help="recording (.npz; a .bvh and a .mp4 beside it), default out/perform/performance.npz")
+    p.add_argument("--no-record", action="store_true", help="no recording and no video")
+    p.add_argument("--no-video", action="store_true", help="no video at the end")
+    p.add_argument("--checkpoint", type=Path, default=None, help="generator checkpoint (default: the shipped one)")
+    p.add_argument("--seed", type=int, default=0, help="generator seed")
+    p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (up to 200)")
+    p.add_argument("--no-beat-lock", action="store_true", help="do not steer the dance's accents onto the beats")
+    p.add_argument("--duration-s", type=float, default=30.0, help="length of the demo music in seconds")
+    p.add_argument("--tempo-bpm", type=float, default=None, help="tempo of the demo music (default: the style's)")
+    p.add_argument("--tracker", choices=("net", "onset"), default="net",
+                   help="beat activation: the shipped network (default) or the onset strength alone")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("perform", help="dance live to the demo music, a microphone or a file",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_perform_arguments(p)
+    p.set_defaults(func=run)
+
+
+def demo_music(style: str, *, duration_s: float, tempo_bpm: float | None, sr: int, seed: int = 0):
+    """The built-in demo piece for a style: ``(SynthMusic, style)`` (auto: the default style)."""
+    from mdot_live.synth import synth_music
+
+    style = DEMO_DEFAULT_STYLE if style == "auto" else style
+    meter, bpm = DEMO_MUSIC[style]
+    music = synth_music(bpm=tempo_bpm or bpm, meter=meter, duration_s=duration_s, sr=sr, seed=seed, start_s=0.5)
+    return music, style
+
+
+def run(args: argparse.Namespace) -> int:
+    from mdot_live import audio_in
+    from mdot_live.beats import OnlineBeatTracker
+    from mdot_live.control_loop import MAX_RATE_HZ
+    from mdot_live.errors import ConfigError
+    from mdot_live.generator import Generator
+    from mdot_live.sinks import (BackgroundSink, Recorder, StatusLine, open_robot_sink, open_sim_sink,
+                                 render_recording)
+    from mdot_live.stream import Performance, PerformanceConfig
+
+    outputs = args.output or ["sim"]
+    if "record" in outputs and args.no_record:
+        raise ConfigError("--output record conflicts with --no-record")
+    if not 0 < args.rate <= MAX_RATE_HZ:
+        raise ConfigError(f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {args.rate:g}")
+    if args.input == "mic" and args.fast:
+        raise ConfigError("--fast applies to files and the demo, not to a microphone")
+    gen = Generator.load(args.checkpoint)
+    sr = gen.feature_config.sr
+    style_hint = None
+    music_y = None
+    if args.input == "demo":
+        music, style_hint = demo_music(args.style, duration_s=args.duration_s, tempo_bpm=args.tempo_bpm, sr=sr,
+                                       seed=args.seed)
+        music_y = music.y
+        source = audio_in.ArraySource(music.y, sr=sr, fast=args.fast, name=f"demo music ({style_hint})")
+        if args.style != "auto":
+            style_hint = None
+    elif args.input == "mic":
+        device = int(args.device) if args.device is not None and str(args.device).isdigit() else args.device
+        source = audio_in.MicSource(device, sr=sr)
+    else:
+        source = audio_in.file_source(args.input, sr=sr, fast=args.fast)
+        music_y = source.y
+
+    sinks = []
+    recorder = None
+    if not args.no_record:
+        bvh = args.record.with_suffix(".bvh")
+        if not _has_bvh():
+            print("mdot perform: BVH export (mdot_live.bvh) is not available; recording .npz only")
+        recorder = Recorder(args.record, rate_hz=args.rate, bvh_path=bvh if _has_bvh() else None)
+        sinks.append(recorder)
+    # The simulator and the robot run on their own threads in real time (the control loop keeps
+    # its rate); with --fast every pose reaches them, in order, for a deterministic result.
+    slow = []
+    for name in dict.fromkeys(outputs):  # each output once, in the order given
+        if name == "sim":
+            slow.append((name, open_sim_sink(profile=args.profile, gui=args.gui, rate_hz=args.rate)))
+        elif name == "robot":
+            slow.append((name, open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate)))
+    sinks += [sink if args.fast else BackgroundSink(sink, name=f"mdot-{name}") for name, sink in slow]
+    config = PerformanceConfig(style=args.style, seed=args.seed, control_rate_hz=args.rate,
+                               beat_lock=not args.no_beat_lock)
+    status = StatusLine(enabled=not args.quiet)
+    fc = gen.feature_config
+    tracker = OnlineBeatTracker(fc, activation=args.tracker,
+                                lead_frames=max(1, int(round(config.lead_s * fc.fps))))
+    perf = Performance(source, gen, sinks, config=config, tracker=tracker, style_hint=style_hint, status=status)
+    print(f"mdot perform: {source.name} -> {', '.join(outputs)}"
+          f"{' (fast)' if args.fast else ''}; checkpoint {gen.source}; beat lock {'on' if config.beat_lock else 'off'}")
+    report = perf.run()
+    print(summary(report))
+    if recorder is not None and recorder.motion is not None:
+        print(f"  recording: {recorder.npz_path}" + (f", {recorder.bvh_path}" if recorder.bvh_path else ""))
+        if not args.no_video and not report.interrupted:
+            video = render_recording(recorder.motion, args.record.with_suffix(".mp4"), audio=music_y, sr=sr)
+            print(f"  video: {video}")
+    if report.interrupted:
+        print("mdot perform: interrupted; outputs closed and recording written")
+        return 130
+    return 0
+
+
+def _has_bvh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("mdot_live.bvh") is not None
+
+
+def summary(report) -> str:
+    """A few lines on a finished performance (measured, not estimated)."""
+    import numpy as np
+
+    lat = report.latency_ms()
+    lat_txt = (f"beat->pose latency vs predicted beat p50 {np.percentile(lat, 50):+.1f} ms, "
+               f"p99 {np.percentile(lat, 99):+.1f} ms" if lat.size else "no beat reached the output")
+    step = np.asarray(report.step_ms)
+    step_txt = f"model step p50 {np.percentile(step, 50):.2f} ms, p99 {np.percentile(step, 99):.2f} ms" if step.size else ""
+    jit = (f", control jitter p50 {report.jitter_p50_ms:.2f} ms p99 {report.jitter_p99_ms:.2f} ms"
+           if np.isfinite(report.jitter_p99_ms) else "")
+    return (f"  {report.duration_s:.1f} s of audio, style {report.style or '-'} ({report.style_note or 'no beat'}), "
+            f"{len(report.beats)} beats danced\n  {lat_txt}; {step_txt}\n"
+            f"  {report.ticks} control ticks, {report.underruns} underruns{jit}; "
+            f"{report.dropped_blocks} dropped blocks, {report.overflows} overflows")
