@@ -1,0 +1,277 @@
+"""SMPL local rotations -> joint angles of a robot profile, safe to send to the servos.
+
+Method
+1. Forward kinematics of the SMPL pose gives each segment's global rotation; a fixed change of
+   basis takes SMPL's frame (x left, y up, z forward) to the robot's (x forward, y left, z up).
+2. Calibration: each segment's rotation is composed with the rotation that takes the robot's
+   zero-pose bone direction to SMPL's rest-pose bone direction (arms: down -> sideways), so the
+   SMPL rest pose maps to arms held out and an arms-down human to the robot's zero pose.
+3. Each joint's rotation relative to its parent is decomposed along the robot's own axes:
+   shoulder ``Ry(pitch) Rx(roll) Rz(twist)`` (the twist, about the bone, is dropped), elbow and
+   knee by the bone's direction in the robot's (actual) parent link, hip ``Rz Rx Ry``, ankle
+   ``Ry Rx``, head ``Rz Ry``. Mirroring and servo signs live in the profile.
+4. Legs by mode. ``stable``: both feet stay planted; the torso may squat (from the human knee
+   bend), sway and lean (from the pelvis over the feet and the chest tilt), each bounded, then
+   scaled down until the whole-body centre of mass (URDF masses) is inside the feet's support
+   polygon with ``margin_m``; leg angles come from closed-form leg IK. ``full``: each leg takes the
+   human hip, knee and ankle angles. ``upper``: a fixed stance. Root translation is not executed.
+5. Safety: a two-tap average (0.5 tick of lag) smooths, then angles are clamped to the profile
+   limits and each step to the velocity limit at the control rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mdot_live import rotations as R
+from mdot_live.skeleton import JOINT_INDEX, forward_kinematics, rest_offsets
+from robot.kinematics import RobotKinematics, convex_hull_2d, inside_margin_m, leg_ik, rot_x, rot_y, rot_z
+from robot.profile import RobotProfile
+
+MODES = ("stable", "full", "upper")
+# SMPL (x left, y up, z forward) -> robot (x forward, y left, z up): v_robot = C @ v_smpl.
+C = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+DOWN = np.array([0.0, 0.0, -1.0])
+J = JOINT_INDEX
+SIDES = {"l": "left", "r": "right"}
+SEGMENT_CHILD = {"shoulder": "elbow", "elbow": "wrist", "hip": "knee", "knee": "ankle"}
+
+THIGH_M = 0.11
+SHANK_M = 0.11
+HIP_OFFSET = {"l": np.array([0.0, 0.04, -0.1185]), "r": np.array([0.0, -0.04, -0.1185])}
+
+# Stable-mode bounds.
+BASE_KNEE_RAD = math.radians(20.0)
+MAX_EXTRA_KNEE_RAD = math.radians(40.0)
+MAX_SWAY_M = 0.022
+MAX_SHIFT_X_M = 0.012
+MAX_LEAN_RAD = math.radians(8.0)
+MAX_ROLL_RAD = math.radians(5.0)
+
+
+def _decompose_yxz(q: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` with ``q = Ry(a) Rx(b) Rz(.)``."""
+    b = math.asin(max(-1.0, min(1.0, -q[1, 2])))
+    a = math.atan2(q[0, 2], q[2, 2])
+    return a, b
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class Retargeter:
+    """Stateful retargeting at a fixed control rate (see the module docstring for the method).
+
+    Parameters
+    ----------
+    profile : RobotProfile
+    mode : {"stable", "full", "upper"}
+    control_rate_hz : float, optional
+        Rate at which :meth:`retarget` is called (the profile's when omitted); sets the
+        velocity limit per call.
+    margin_m : float
+        Minimum distance of the centre of mass inside the support polygon (stable mode).
+    """
+
+    def __init__(self, profile: RobotProfile, mode: str = "stable", control_rate_hz: float | None = None,
+                 *, margin_m: float = 0.015):
+        if mode not in MODES:
+            raise ValueError(f"unknown retargeting mode {mode!r}; expected one of {', '.join(MODES)}")
+        self.profile = profile
+        self.mode = mode
+        self.control_rate_hz = float(control_rate_hz or profile.control_rate_hz)
+        self.margin_m = margin_m
+        self.kin = RobotKinematics(profile.urdf_path)
+        self.lower = profile.lower_rad
+        self.upper = profile.upper_rad
+        self.max_step = profile.velocity_limit_rad_s / self.control_rate_hz
+        off = rest_offsets()
+        self._cal = {}
+        for side in "lr":
+            s = SIDES[side]
+            for seg, child in SEGMENT_CHILD.items():
+                d = C @ off[J[f"{s}_{child}"]]
+                self._cal[f"{side}_{seg}"] = R.rotation_between(DOWN, d / np.linalg.norm(d))
+        human_leg = np.linalg.norm(off[J["left_knee"]]) + np.linalg.norm(off[J["left_ankle"]])
+        self._leg_scale = (THIGH_M + SHANK_M) / human_leg
+        zero = self.kin.forward({})
+        self._ankle0 = {s: zero[f"{s}_ankle_link"][0] for s in "lr"}
+        self._hull = convex_hull_2d(np.concatenate([self.kin.sole_corners(zero, f"{s}_foot")[:, :2] for s in "lr"]))
+        self._present = set(profile.joint_names)
+        self.reset()
+
+    def reset(self, angles_rad: np.ndarray | None = None) -> None:
+        """Forget the filter state; the next command is rate-limited from ``angles_rad``
+        (the profile's rest pose when omitted)."""
+        self._prev_raw: np.ndarray | None = None
+        self._cmd = self.profile.rest_pose_rad() if angles_rad is None else np.asarray(angles_rad, float).copy()
+        self._prev_pitch = {"l": 0.0, "r": 0.0}
+        self.last_balance_scale = 1.0
+        self.last_com_margin_m = float("nan")
+
+    # -- the human side ------------------------------------------------------------------------
+    def _segments(self, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pos, glob = forward_kinematics(np.asarray(rotations, dtype=np.float64))
+        return np.einsum("ij,kj->ki", C, pos), np.einsum("ij,kjl,ml->kim", C, glob, C)
+
+    def _heading(self, g: np.ndarray) -> np.ndarray:
+        fwd = g[J["pelvis"]] @ np.array([1.0, 0.0, 0.0])
+        return rot_z(math.atan2(fwd[1], fwd[0]))
+
+    def human_angles(self, rotations: np.ndarray) -> dict[str, float]:
+        """Unfiltered, unclamped joint angles (rad) for one SMPL pose ``(24, 3, 3)``."""
+        pos, g = self._segments(rotations)
+        chest, pelvis = g[J["spine3"]], g[J["pelvis"]]
+        out: dict[str, float] = {}
+        for side in "lr":
+            s = SIDES[side]
+            q = chest.T @ g[J[f"{s}_shoulder"]] @ self._cal[f"{side}_shoulder"]
+            pitch, roll = _decompose_yxz(q)
+            w = min(1.0, math.cos(roll) / 0.25)       # near the singularity the pitch is noise
+            pitch = self._prev_pitch[side] + w * _wrap(pitch - self._prev_pitch[side])
+            self._prev_pitch[side] = pitch
+            upper = chest @ rot_y(pitch) @ rot_x(roll)
+            d = upper.T @ g[J[f"{s}_elbow"]] @ self._cal[f"{side}_elbow"] @ DOWN
+            out[f"{side}_sho_pitch"], out[f"{side}_sho_roll"] = pitch, roll
+            out[f"{side}_el"] = math.atan2(-d[0], -d[2])
+        q = chest.T @ g[J["head"]]
+        out["head_pan"] = math.atan2(q[1, 0], q[0, 0])
+        out["head_tilt"] = math.asin(max(-1.0, min(1.0, -q[2, 0])))
+        if self.mode == "full":
+            out.update(self._legs_full(g, pelvis))
+        else:
+            out.update(self._legs_stable(pos, g, out))
+        return out
+
+    def _legs_full(self, g: np.ndarray, pelvis: np.ndarray) -> dict[str, float]:
+        out = {}
+        for side in "lr":
+            s = SIDES[side]
+            m = pelvis.T @ g[J[f"{s}_hip"]] @ self._cal[f"{side}_hip"]
+            roll = math.asin(max(-1.0, min(1.0, m[2, 1])))
+            pitch = math.atan2(-m[2, 0], m[2, 2])
+            yaw = math.atan2(-m[0, 1], m[1, 1])
+            thigh = pelvis @ rot_z(yaw) @ rot_x(roll) @ rot_y(pitch)
+            d = thigh.T @ g[J[f"{s}_knee"]] @ self._cal[f"{side}_knee"] @ DOWN
+            knee = math.atan2(-d[0], -d[2])
+            shank = thigh @ rot_y(knee)
+            ap, ar = _decompose_yxz(shank.T @ g[J[f"{s}_ankle"]])
+            out.update({f"{side}_hip_yaw": yaw, f"{side}_hip_roll": roll, f"{side}_hip_pitch": pitch,
+                        f"{side}_knee": knee, f"{side}_ank_pitch": ap, f"{side}_ank_roll": ar})
+        return out
+
+    def _stance_params(self, pos: np.ndarray, g: np.ndarray) -> tuple[float, float, float, float, float]:
+        """Squat knee angle, forward and lateral torso shift (m), lean and roll (rad)."""
+        flex = []
+        for s in ("left", "right"):
+            a = g[J[f"{s}_hip"]] @ self._cal[f"{s[0]}_hip"] @ DOWN
+            b = g[J[f"{s}_knee"]] @ self._cal[f"{s[0]}_knee"] @ DOWN
+            flex.append(math.acos(max(-1.0, min(1.0, float(a @ b)))))
+        knee = BASE_KNEE_RAD + min(MAX_EXTRA_KNEE_RAD, float(np.mean(flex)))
+        h = self._heading(g)
+        rel = h.T @ (pos[J["pelvis"]] - 0.5 * (pos[J["left_ankle"]] + pos[J["right_ankle"]]))
+        dx = float(np.clip(rel[0] * self._leg_scale, -MAX_SHIFT_X_M, MAX_SHIFT_X_M))
+        dy = float(np.clip(rel[1] * self._leg_scale, -MAX_SWAY_M, MAX_SWAY_M))
+        up = h.T @ g[J["spine3"]] @ np.array([0.0, 0.0, 1.0])
+        lean = float(np.clip(math.atan2(up[0], up[2]), -MAX_LEAN_RAD, MAX_LEAN_RAD))
+        roll = float(np.clip(math.atan2(-up[1], up[2]), -MAX_ROLL_RAD, MAX_ROLL_RAD))
+        return knee, dx, dy, lean, roll
+
+    def stance_angles(self, knee: float, dx: float, dy: float, lean: float, roll: float) -> dict[str, float]:
+        """Leg angles holding both feet at their zero-pose place for a torso pose."""
+        a = knee / 2.0
+        drop = (THIGH_M + SHANK_M) * (1.0 - math.cos(a))
+        rt = rot_y(lean) @ rot_x(roll)
+        base = np.array([dx, dy, -drop])
+        out = {}
+        for side in "lr":
+            q = leg_ik(base + rt @ HIP_OFFSET[side], rt, self._ankle0[side], np.eye(3), THIGH_M, SHANK_M)
+            for name, v in zip(("hip_yaw", "hip_roll", "hip_pitch", "knee", "ank_pitch", "ank_roll"), q):
+                out[f"{side}_{name}"] = float(v)
+        return out
+
+    def com_margin_m(self, angles: dict[str, float], dx: float = 0.0, dy: float = 0.0,
+                     lean: float = 0.0, roll: float = 0.0, knee: float = 0.0) -> float:
+        """How far inside the support polygon the centre of mass lies (feet planted)."""
+        drop = (THIGH_M + SHANK_M) * (1.0 - math.cos(knee / 2.0))
+        frames = self.kin.forward(angles, np.array([dx, dy, -drop]), rot_y(lean) @ rot_x(roll))
+        return inside_margin_m(self.kin.center_of_mass(frames)[:2], self._hull)
+
+    def _legs_stable(self, pos: np.ndarray, g: np.ndarray, arms: dict[str, float]) -> dict[str, float]:
+        if self.mode == "upper":
+            legs = self.stance_angles(BASE_KNEE_RAD, 0.0, 0.0, 0.0, 0.0)
+            self.last_com_margin_m = self.com_margin_m({**arms, **legs}, knee=BASE_KNEE_RAD)
+            return legs
+        knee, dx, dy, lean, roll = self._stance_params(pos, g)
+        arms = {k: float(np.clip(v, *self._limits(k))) for k, v in arms.items()}
+
+        def margin(k: float) -> tuple[float, dict]:
+            legs = self.stance_angles(knee, k * dx, k * dy, k * lean, k * roll)
+            return self.com_margin_m({**arms, **legs}, k * dx, k * dy, k * lean, k * roll, knee), legs
+
+        m, legs = margin(1.0)
+        k = 1.0
+        if m < self.margin_m:
+            lo, hi = 0.0, 1.0
+            for _ in range(6):
+                mid = 0.5 * (lo + hi)
+                if margin(mid)[0] >= self.margin_m:
+                    lo = mid
+                else:
+                    hi = mid
+            k = lo
+            m, legs = margin(k)
+        self.last_balance_scale = k
+        self.last_com_margin_m = m
+        return legs
+
+    def _limits(self, joint: str) -> tuple[float, float]:
+        if joint in self._present:
+            i = self.profile.index(joint)
+            return self.lower[i], self.upper[i]
+        return -math.pi, math.pi
+
+    # -- the robot side ------------------------------------------------------------------------
+    def to_vector(self, angles: dict[str, float]) -> np.ndarray:
+        """Profile-ordered vector of ``angles`` (joints not given: the rest pose)."""
+        rest = self.profile.rest_pose_rad()
+        return np.array([angles.get(j, rest[i]) for i, j in enumerate(self.profile.joint_names)])
+
+    def retarget(self, rotations: np.ndarray) -> np.ndarray:
+        """Joint angles (rad, profile order) for one SMPL pose ``(24, 3, 3)``, within limits.
+
+        Consecutive calls are one control tick apart: no output step exceeds the velocity limit
+        times the tick and no angle leaves ``[lower, upper]``.
+        """
+        raw = self.to_vector(self.human_angles(rotations))
+        raw = np.where(np.isfinite(raw), raw, self._cmd)
+        smooth = raw if self._prev_raw is None else 0.5 * (raw + self._prev_raw)
+        self._prev_raw = raw
+        target = np.clip(smooth, self.lower, self.upper)
+        cmd = self._cmd + np.clip(target - self._cmd, -self.max_step, self.max_step)
+        self._cmd = np.clip(cmd, self.lower, self.upper)
+        return self._cmd.copy()
+
+
+def direction_errors_deg(retargeter: Retargeter, rotations: np.ndarray, angles_rad: np.ndarray) -> dict[str, float]:
+    """Angle (deg) between human and robot directions of upper arm, forearm, thigh and shank.
+
+    Human directions are taken in the chest frame (arms) or the pelvis frame (legs); the robot's
+    in its torso frame, from the URDF with ``angles_rad`` (profile order). Mean over both sides.
+    """
+    pos, g = retargeter._segments(rotations)
+    frames = retargeter.kin.forward(dict(zip(retargeter.profile.joint_names, map(float, angles_rad))))
+    chest, pelvis = g[J["spine3"]], g[J["pelvis"]]
+    out: dict[str, list[float]] = {"upper_arm": [], "forearm": [], "thigh": [], "shank": []}
+    pairs = {"upper_arm": ("shoulder", "upper_arm", chest), "forearm": ("elbow", "forearm", chest),
+             "thigh": ("hip", "thigh", pelvis), "shank": ("knee", "shank", pelvis)}
+    for side in "lr":
+        s = SIDES[side]
+        for seg, (smpl, link, parent) in pairs.items():
+            h = parent.T @ g[J[f"{s}_{smpl}"]] @ retargeter._cal[f"{side}_{smpl}"] @ DOWN
+            r = frames[f"{side}_{link}"][1] @ DOWN
+            out[seg].append(math.degrees(math.acos(max(-1.0, min(1.0, float(h @ r))))))
+    return {k: float(np.mean(v)) for k, v in out.items()}

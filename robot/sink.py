@@ -1,0 +1,76 @@
+"""RobotSink: SMPL poses in, servo goals out, on a real Dynamixel bus (contracts.md).
+
+``open()`` connects, checks every servo's model, configures position mode and speed limits,
+turns torque on holding the present pose and eases to the rest pose. ``send(rotations,
+root_translation, time_s)`` retargets one pose and writes one sync write. ``close()`` eases to
+the rest pose, then torque off. As a context manager it closes on any exit: a normal end,
+Ctrl-C, or an error; after a safe stop (hardware error, lost bus) torque is already off.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robot.dynamixel import DynamixelDriver
+from robot.profile import RobotProfile, load_profile
+from robot.retarget import Retargeter
+
+
+class RobotSink:
+    """Drive a robot from SMPL poses.
+
+    Parameters
+    ----------
+    profile : str, Path or RobotProfile
+        Profile name (``"op3"``), YAML path, or a loaded profile.
+    port : str, optional
+        Serial device (the profile's when omitted).
+    mode : {"stable", "full", "upper"}
+        Retargeting mode (see :mod:`robot.retarget`).
+    driver : DynamixelDriver, optional
+        A ready driver (e.g. on the in-process virtual bus); built from ``port`` otherwise.
+    """
+
+    def __init__(self, profile: str | Path | RobotProfile = "op3", *, port: str | None = None,
+                 mode: str = "stable", control_rate_hz: float | None = None,
+                 driver: DynamixelDriver | None = None):
+        self.profile = profile if isinstance(profile, RobotProfile) else load_profile(profile)
+        self.retargeter = Retargeter(self.profile, mode, control_rate_hz)
+        self.driver = driver or DynamixelDriver(self.profile, port=port)
+        self.is_open = False
+
+    def open(self) -> "RobotSink":
+        d = self.driver
+        try:
+            d.open()
+            d.check_models()
+            d.configure()
+            d.start(ease_to=self.profile.rest_pose_rad())
+        except BaseException:
+            d.close(ease=False)
+            raise
+        self.retargeter.reset(d.last_goal_rad)
+        self.is_open = True
+        return self
+
+    def send(self, rotations: np.ndarray, root_translation: np.ndarray | None = None,
+             time_s: float | None = None) -> np.ndarray:
+        """Retarget one pose and send it; returns the joint angles sent (rad, profile order).
+
+        ``root_translation`` is accepted for the common sink interface and not executed (a servo
+        humanoid does not travel).
+        """
+        return self.driver.write_goals(self.retargeter.retarget(rotations))
+
+    def close(self) -> None:
+        """Ease to the rest pose, torque off, close the port (safe to call twice)."""
+        self.is_open = False
+        self.driver.close(ease=True)
+
+    def __enter__(self) -> "RobotSink":
+        return self.open()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
