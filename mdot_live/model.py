@@ -12,8 +12,9 @@ Here, per beat ``i``:
   up to beat i);
 - latent ``h_i = tanh(W [e_i, g_i, z_i, s])`` with noise ``z_i ~ N(0, I)`` and a style embedding ``s``;
 - decoder: a GRU cell started from ``h_i`` and its own state at the end of the previous beat, fed
-  the previous frame, emits 10 residual updates of the 6D joint rotations and the root translation,
-  continuing from the previous beat's last pose.
+  the previous frame, emits 10 residual updates of the 6D joint rotations and the root translation
+  (at most ``max_translation_step_m`` per pose, a soft tanh bound), continuing from the previous
+  beat's last pose.
 
 Each beat is generated in the *heading frame* of the previous beat's last pose (yaw and horizontal
 position removed, height kept), and mapped back, so a dance that travels or turns looks the same
@@ -52,6 +53,7 @@ class ModelConfig:
     latent_dim: int = 128
     decoder_dim: int = 256
     context_cell: str = "gru"
+    max_translation_step_m: float = 0.1
 
     def __post_init__(self) -> None:
         if self.context_cell not in ("gru", "lstm"):
@@ -184,7 +186,8 @@ class MDOTGenerator(nn.Module):
             delta = self.out(h)
             six = prev[:, :NUM_JOINTS * 6] + delta[:, :NUM_JOINTS * 6]
             rot = R.sixd_to_matrix(six.reshape(b, NUM_JOINTS, 6))
-            trans = prev[:, NUM_JOINTS * 6:] + delta[:, NUM_JOINTS * 6:]
+            step = self.config.max_translation_step_m
+            trans = prev[:, NUM_JOINTS * 6:] + step * torch.tanh(delta[:, NUM_JOINTS * 6:] / step)
             prev = torch.cat([R.matrix_to_6d(rot).reshape(b, -1), trans], -1)
             rots.append(rot)
             transes.append(trans)

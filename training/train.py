@@ -39,7 +39,7 @@ from mdot_live.model import MDOTGenerator, ModelConfig, _yaw_matrix, heading_fra
 from mdot_live.paths import REPO_ROOT
 from training import losses as L
 
-__all__ = ["TrainConfig", "WindowData", "build_window_data", "train", "load_train_config", "main"]
+__all__ = ["TrainConfig", "Trainer", "WindowData", "build_window_data", "train", "load_train_config", "main"]
 
 STYLES: tuple[str, ...] = ("waltz", "tango", "cha-cha", "rumba")
 METHODS = ("mdot", "lstm_l2", "wgan")
@@ -67,6 +67,7 @@ class TrainConfig:
     max_steps: int | None = None
     optimizer: str = "rmsprop"
     lr: float = 1e-3
+    warmup_steps: int = 0               # linear learning-rate warm-up of both optimisers
     n_gen: int = 10
     # objectives
     eps: float = 0.1                    # relative to the mean data-data cost (training.losses)
@@ -468,6 +469,10 @@ class Trainer:
                           phase="critic")
 
     def train_step(self, gen_b: dict, real_b: dict, noise: torch.Tensor) -> StepLosses:
+        scale = min(1.0, (self.step + 1) / self.cfg.warmup_steps) if self.cfg.warmup_steps else 1.0
+        for opt in (self.gen_opt, self.critic_opt):
+            for group in (opt.param_groups if opt is not None else []):
+                group["lr"] = self.cfg.lr * scale
         fn = {"mdot": self._mdot_step, "lstm_l2": self._l2_step, "wgan": self._wgan_step}[self.cfg.method]
         out = fn(gen_b, real_b, noise)
         self.step += 1
@@ -628,20 +633,11 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m training.train`` (also what ``torchrun`` runs); same options as ``mdot train``."""
     import argparse
 
+    from mdot_live.commands.train import add_train_arguments
+
     parser = argparse.ArgumentParser(prog="python -m training.train")
-    add_arguments(parser)
+    add_train_arguments(parser)
     return run_from_args(parser.parse_args(argv))
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--config", required=True, help="training YAML (configs/train/*.yaml)")
-    parser.add_argument("--cache", help="prepared data folder (default: the user cache)")
-    parser.add_argument("--out", help="output folder for checkpoints and log.csv")
-    parser.add_argument("--resume", help="training checkpoint to continue from (e.g. OUT/last.pt)")
-    parser.add_argument("--epochs", type=int)
-    parser.add_argument("--max-minutes", type=float)
-    parser.add_argument("--seed", type=int)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run_from_args(args) -> int:

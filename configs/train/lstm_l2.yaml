@@ -5,12 +5,13 @@ seed: 0
 split: configs/split.yaml
 out_dir: runs/lstm_l2
 threads: 1
-beats_per_sample: 4
+beats_per_sample: 2
 context_beats: 8
 batch_size: 128
 epochs: 150
 optimizer: rmsprop
 lr: 0.001
+warmup_steps: 100
 checkpoint_every: 10
 model:
   context_cell: lstm

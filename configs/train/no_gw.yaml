@@ -4,12 +4,13 @@ seed: 0
 split: configs/split.yaml
 out_dir: runs/no_gw
 threads: 1
-beats_per_sample: 4
+beats_per_sample: 2
 context_beats: 8
 batch_size: 128
 epochs: 150
 optimizer: rmsprop
 lr: 0.001
+warmup_steps: 100
 n_gen: 10
 eps: 0.1
 sinkhorn_iters: 30

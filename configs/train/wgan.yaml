@@ -5,7 +5,7 @@ seed: 0
 split: configs/split.yaml
 out_dir: runs/wgan
 threads: 1
-beats_per_sample: 4
+beats_per_sample: 2
 context_beats: 8
 batch_size: 128
 epochs: 150

@@ -1,0 +1,65 @@
+"""``mdot generate``: a dance for a song file, written as AIST++ ``.npz``, ``.bvh`` or ``.mp4``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+FORMATS = (".npz", ".bvh", ".mp4")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "generate", help="generate a dance for a song file (npz, bvh or mp4)",
+        description="Generate a dance for any song (mp3/wav/flac) with MDOT-Net: offline beats and features of "
+                    "the whole song, one generator step per beat. Without --checkpoint the shipped one is used.")
+    p.add_argument("--audio", required=True, type=Path, help="song file")
+    p.add_argument("--style", default="waltz", help="waltz, tango, cha-cha or rumba (default waltz)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="generator checkpoint (default: the shipped one)")
+    p.add_argument("--out", required=True, type=Path, help="output file: .npz (AIST++ keys), .bvh or .mp4")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from mdot_live.errors import ConfigError
+
+    suffix = args.out.suffix.lower()
+    if suffix not in FORMATS:
+        raise ConfigError(f"{args.out}: unknown output format {suffix!r}; use one of {', '.join(FORMATS)}")
+    import torch
+
+    torch.set_num_threads(1)
+    from mdot_live.generator import Generator, dance_to_audio
+
+    gen = Generator.load(args.checkpoint)
+    motion, beats = dance_to_audio(args.audio, generator=gen, style=args.style, seed=args.seed)
+    write_motion(args.out, motion, audio=args.audio)
+    print(f"{args.out}: {motion.num_frames} frames ({motion.duration_s:.1f} s, {len(beats)} beats, "
+          f"style {args.style}, seed {args.seed})")
+    return 0
+
+
+def write_motion(path: Path, motion, *, audio: Path | None = None) -> Path:
+    """Write ``motion`` by the file's suffix: ``.npz``, ``.bvh`` (mdot_live.bvh), ``.mp4`` (mdot_live.render)."""
+    from mdot_live.errors import ConfigError
+
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        from mdot_live.motion import save_npz
+
+        return save_npz(path, motion)
+    try:
+        if suffix == ".bvh":
+            from mdot_live.bvh import save_bvh
+
+            save_bvh(path, motion)
+            return path
+        if suffix == ".mp4":
+            from mdot_live.render import render_motions
+
+            render_motions(path, [motion], audio=audio)
+            return path
+    except ImportError as exc:
+        raise ConfigError(f"{path}: {suffix} export is not available in this build ({exc})") from exc
+    raise ConfigError(f"{path}: unknown output format {suffix!r}; use one of {', '.join(FORMATS)}")
