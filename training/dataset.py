@@ -32,6 +32,7 @@ __all__ = [
     "load_sequence",
     "song_duration_s",
     "style_of",
+    "write_sequence",
 ]
 
 DANCE_FPS = 25.0
@@ -184,3 +185,28 @@ def check_song_duration(seq: TangSequence, duration_s: float) -> None:
     if duration_s + 0.5 / seq.fps < end_s:
         raise DataError(f"{seq.audio_path}: song is {duration_s:.2f} s long, shorter than the span "
                         f"end_position={seq.end_frame} ({end_s:.2f} s) in {seq.folder / 'config.json'}")
+
+
+def write_sequence(folder: str | Path, points_cm: np.ndarray, *, start_frame: int = 0,
+                   end_frame: int | None = None, audio: np.ndarray | None = None, audio_sr: int = 22050) -> Path:
+    """Write a sequence in the Tang et al. layout (for tests, exports and hand-made data).
+
+    ``points_cm`` ``(T, 23, 3)`` are world positions; ``center`` is written as their mean over
+    points per frame and ``skeletons`` relative to it. ``audio`` (mono, ``audio_sr`` Hz) becomes
+    ``audio.mp3`` (MPEG layer III via libsndfile); without it the folder is motion-only.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    pts = np.asarray(points_cm, dtype=np.float64)
+    end_frame = start_frame + len(pts) if end_frame is None else end_frame
+    center = pts.mean(axis=1)
+    with open(folder / "config.json", "w", encoding="utf-8") as fh:
+        json.dump({"start_position": int(start_frame), "end_position": int(end_frame)}, fh)
+    with open(folder / "skeletons.json", "w", encoding="utf-8") as fh:
+        json.dump({"length": len(pts), "center": np.round(center, 3).tolist(),
+                   "skeletons": np.round(pts - center[:, None], 3).tolist()}, fh)
+    if audio is not None:
+        import soundfile as sf
+
+        sf.write(str(folder / "audio.mp3"), np.asarray(audio, dtype=np.float32), audio_sr, format="MP3")
+    return folder
