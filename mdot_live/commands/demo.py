@@ -1,9 +1,9 @@
 """``mdot demo``: what ``make demo`` runs.
 
-INTERIM (until the feature front end, the generator and the sinks land): the music is a click
-track made by ``librosa.clicks`` at a fixed tempo, its beats are found offline by
-``librosa.beat.beat_track``, and the dance is a simple procedural sway (not MDOT-Net) whose
-slow points fall on those beats. It writes the music (``.wav``) and the motion (AIST++ ``.npz``)
+INTERIM (until the shipped generator checkpoint lands): the music is the built-in demo music
+(:func:`mdot_live.synth.synth_music`), its beats are found by the offline tracker
+(:func:`mdot_live.features.offline_beats`), and the dance is a simple procedural sway (not
+MDOT-Net) whose slow points fall on those beats. It writes the music (``.wav``) and the motion (AIST++ ``.npz``)
 and says so; it will become ``mdot perform`` on its defaults.
 """
 
@@ -56,20 +56,19 @@ def sway_motion(beat_times_s, duration_s: float, fps: float = DANCE_FPS):
 
 
 def run(args: argparse.Namespace) -> int:
-    import librosa
     import numpy as np
     import soundfile as sf
 
+    from mdot_live.features import FeatureConfig, offline_beats
     from mdot_live.motion import save_npz
+    from mdot_live.synth import synth_music
 
-    sr = 24000
-    print("mdot demo (INTERIM): click-track music, offline librosa beats, procedural sway - not MDOT-Net yet")
-    period_s = 60.0 / args.tempo_bpm
-    click_times = np.arange(0.5, args.duration_s - 0.1, period_s)
-    y = librosa.clicks(times=click_times, sr=sr, length=int(args.duration_s * sr)).astype(np.float32)
-    tempo, beat_times_s = librosa.beat.beat_track(y=y, sr=sr, units="time")
-    tempo_bpm = float(np.atleast_1d(tempo)[0])
-    print(f"  music: {args.duration_s:.1f} s click track at {args.tempo_bpm:.1f} BPM; "
+    sr = FeatureConfig().sr
+    print("mdot demo (INTERIM): demo music, offline beats, procedural sway - not MDOT-Net yet")
+    y = synth_music(bpm=args.tempo_bpm, meter=4, duration_s=args.duration_s, sr=sr, start_s=0.5).y
+    beat_times_s = offline_beats(y=y, sr=sr)
+    tempo_bpm = 60.0 / float(np.median(np.diff(beat_times_s))) if len(beat_times_s) > 1 else float("nan")
+    print(f"  music: {args.duration_s:.1f} s demo music at {args.tempo_bpm:.1f} BPM; "
           f"tracker found {len(beat_times_s)} beats, {tempo_bpm:.1f} BPM")
     motion = sway_motion(beat_times_s, args.duration_s)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,176 @@
+"""Live latency, control jitter and model step time, measured on this machine.
+
+Runs the demo music (known beats) through the whole live path in real time (paced source, the
+control loop on its own thread, the generator stepping once per beat) and prints:
+
+- beat-to-first-pose latency, p50 and p99: the stream time at which the first pose at a beat's
+  phase left the control loop, minus the true beat time of the audio; with the budget broken
+  down per beat (tracker announcement vs the true beat, waiting for the audio block to complete,
+  block delivery, features, tracker, model step, queue until the pose is due);
+- control-loop jitter p50/p99 at the control rate while the model runs, against a baseline run of
+  the same loop in the same process with no audio, features or model (ratio printed);
+- model step p50/p99 on one torch thread over many steps, against the same steps on the default
+  number of threads (ratio printed).
+
+Usage::
+
+    python benchmarks/latency.py [--duration-s 30] [--checkpoint PATH | --untrained] [--tracker net|onset]
+
+``--untrained`` times a generator of the default architecture with random weights (timings do not
+depend on the weights); it is labelled as such in the output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def load_generator(args):
+    from mdot_live.generator import Generator
+
+    if not args.untrained:
+        return Generator.load(args.checkpoint), "trained" if args.checkpoint is None else str(args.checkpoint)
+    from mdot_live import rotations as R
+    from mdot_live.checkpoint import checkpoint_from_model
+    from mdot_live.features import FeatureConfig
+    from mdot_live.model import MDOTGenerator, ModelConfig
+
+    torch.manual_seed(0)
+    fc = FeatureConfig()
+    model = MDOTGenerator(ModelConfig(music_dim=fc.dim))
+    styles = ["waltz", "tango", "cha-cha", "rumba"]
+    seeds = {s: (R.axis_angle_to_matrix(0.1 * torch.randn(2, 24, 3)), torch.tensor([[0.0, 0.9, 0.0]]).repeat(2, 1))
+             for s in styles}
+    ckpt = checkpoint_from_model(model, feature_config=fc.to_dict(), styles=styles, seed_poses=seeds,
+                                 metadata={"note": "untrained, timing only"})
+    return Generator(ckpt, source="<untrained default architecture>"), "UNTRAINED (timing only)"
+
+
+class NullSink:
+    """Takes poses and does nothing (the loop's own cost is what is measured)."""
+
+    def open(self):
+        return self
+
+    def close(self):
+        pass
+
+    def send(self, rotations, root_translation, time_s):
+        pass
+
+
+def control_baseline(rate_hz: float, duration_s: float) -> tuple[float, float]:
+    """Jitter p50/p99 (ms) of the control loop alone: scheduler idle, nothing else running."""
+    from mdot_live.control_loop import ControlLoop
+    from mdot_live.scheduler import Scheduler
+
+    loop = ControlLoop(Scheduler(), [NullSink()], rate_hz=rate_hz)
+    loop.start(time.perf_counter())
+    time.sleep(duration_s)
+    loop.stop()
+    return loop.stats.jitter_percentile_ms(50), loop.stats.jitter_percentile_ms(99)
+
+
+def step_timing(gen, n_steps: int, threads: int) -> np.ndarray:
+    """Wall time (ms) of ``n_steps`` generator steps on ``threads`` torch threads."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    rng = np.random.default_rng(0)
+    dim = gen.feature_config.dim
+    state = gen.init(gen.styles[0], 0)
+    times = []
+    try:
+        for _ in range(n_steps):
+            music = rng.standard_normal((10, dim)).astype(np.float32)
+            t0 = time.perf_counter()
+            _, state = gen.step(state, music, 0.5)
+            times.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        torch.set_num_threads(before)
+    return np.asarray(times[10:])  # the first steps warm up the allocator
+
+
+def pct(x, q) -> float:
+    return float(np.percentile(x, q)) if len(x) else float("nan")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--duration-s", type=float, default=30.0)
+    p.add_argument("--rate", type=float, default=50.0)
+    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--untrained", action="store_true")
+    p.add_argument("--tracker", choices=("net", "onset"), default="net")
+    p.add_argument("--style", default="cha-cha")
+    p.add_argument("--steps", type=int, default=1000)
+    args = p.parse_args()
+    default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
+
+    from mdot_live.audio_in import ArraySource
+    from mdot_live.beats import OnlineBeatTracker
+    from mdot_live.commands.perform import demo_music
+    from mdot_live.stream import Performance, PerformanceConfig
+
+    gen, label = load_generator(args)
+    fc = gen.feature_config
+    music, style = demo_music(args.style, duration_s=args.duration_s, tempo_bpm=None, sr=fc.sr)
+    print(f"generator: {label}; demo music {style}, {args.duration_s:.0f} s; control {args.rate:g} Hz; "
+          f"tracker {args.tracker}; torch {torch.__version__}")
+
+    base50, base99 = control_baseline(args.rate, min(10.0, args.duration_s))
+    print(f"control loop alone      jitter p50 {base50:6.3f} ms  p99 {base99:6.3f} ms   (baseline)")
+
+    config = PerformanceConfig(style=style, control_rate_hz=args.rate)
+    tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
+    source = ArraySource(music.y, sr=fc.sr, play=False, name="demo music")
+    perf = Performance(source, gen, [NullSink()], config=config, tracker=tracker)
+    report = perf.run()
+    print(f"control loop + live run jitter p50 {report.jitter_p50_ms:6.3f} ms  p99 {report.jitter_p99_ms:6.3f} ms   "
+          f"ratio p99 {report.jitter_p99_ms / base99:5.2f}x baseline; {report.underruns} underruns in "
+          f"{report.ticks} ticks; {report.dropped_blocks} dropped blocks")
+
+    truth = music.beat_times_s
+    beats = [b for b in report.beats if b.pose_s is not None]
+    pred = np.array([b.time_s for b in beats])
+    near = truth[np.abs(pred[:, None] - truth[None, :]).argmin(axis=1)] if len(beats) else np.zeros(0)
+    ok = np.abs(pred - near) < 0.1  # beats the tracker placed within 100 ms of a true beat
+    beats = [b for b, k in zip(beats, ok) if k]
+    near = near[ok]
+    lat = np.array([b.pose_s for b in beats]) - near
+    print(f"beats: {len(report.beats)} announced, {len(beats)} within 100 ms of a true beat "
+          f"(of {int(np.sum(truth < report.duration_s))})")
+    print(f"beat -> first pose latency  p50 {pct(lat, 50) * 1e3:+7.1f} ms  p99 {pct(lat, 99) * 1e3:+7.1f} ms  "
+          f"(negative: the pose left before the beat)")
+    parts = {
+        "tracker announcement - true beat": [b.emitted_s - t for b, t in zip(beats, near)],
+        "audio block completes after it": [b.block_end_s - b.emitted_s for b in beats],
+        "block delivery (pacing, queue)": [b.arrival_s - b.block_end_s for b in beats],
+        "features (compute)": [b.features_ms / 1e3 for b in beats],
+        "tracker (compute)": [b.tracker_ms / 1e3 for b in beats],
+        "model step (compute)": [b.step_ms / 1e3 for b in beats],
+        "queued until the pose is due": [b.pose_s - b.ready_s for b in beats],
+        "predicted beat - true beat": [b.time_s - t for b, t in zip(beats, near)],
+    }
+    print("budget per beat (ms)                       p50      p99")
+    for name, vals in parts.items():
+        v = np.asarray(vals) * 1e3
+        print(f"  {name:38s} {pct(v, 50):+8.2f} {pct(v, 99):+8.2f}")
+    ready_lead = np.array([t - b.ready_s for b, t in zip(beats, near)]) * 1e3
+    print(f"  poses ready before their beat          {pct(ready_lead, 50):+8.2f} {pct(ready_lead, 99):+8.2f}   "
+          f"({np.mean(ready_lead > 0) * 100:.0f} % of beats ready in time)")
+
+    one = step_timing(gen, args.steps, 1)
+    many_threads = default_threads
+    many = step_timing(gen, args.steps, many_threads)
+    print(f"model step, 1 thread     p50 {pct(one, 50):6.3f} ms  p99 {pct(one, 99):6.3f} ms  (target p99 < 5 ms: "
+          f"{pct(one, 99) / 5.0:4.2f}x of it)")
+    print(f"model step, {many_threads} threads    p50 {pct(many, 50):6.3f} ms  p99 {pct(many, 99):6.3f} ms  "
+          f"(1 thread / {many_threads} threads p99 ratio {pct(one, 99) / pct(many, 99):4.2f})")
+
+
+if __name__ == "__main__":
+    main()
