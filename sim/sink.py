@@ -105,9 +105,10 @@ class SimSink(RobotSink):
             if suffix not in (".mp4", ".gif"):
                 raise ConfigError(f"{self.video_path}: video must be .mp4 or .gif")
             self.video_path.parent.mkdir(parents=True, exist_ok=True)
-            kw = {"fps": self.video_fps}
             if suffix == ".mp4":
-                kw.update(codec="libx264", quality=7, macro_block_size=8)
+                kw = {"fps": self.video_fps, "codec": "libx264", "quality": 7, "macro_block_size": 8}
+            else:
+                kw = {"duration": 1000.0 / self.video_fps, "loop": 0}
             self._writer = imageio.get_writer(self.video_path, **kw)
         super().open()
         return self

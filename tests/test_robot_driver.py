@@ -1,0 +1,174 @@
+"""The driver through dynamixel-sdk on the virtual bus: configuration, safety, safe stop, bus time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mdot_live.errors import BusError
+from robot.dynamixel import DynamixelDriver, bus_time_s, sync_write_bytes
+from robot.profile import load_profile
+from robot.tables import HW_OVERHEATING, P1_OVERLOAD, Reg
+from sim.virtual_bus import VirtualBus, VirtualPortHandler, VirtualServo
+
+
+class Clock:
+    """A fake sleep that advances the kinematic servos instead of waiting."""
+
+    def __init__(self, bus):
+        self.bus, self.t = bus, 0.0
+
+    def __call__(self, dt):
+        self.t += dt
+        self.bus.advance(self.t)
+
+
+def _rig(name="op3", **kw):
+    profile = load_profile(name)
+    bus = VirtualBus.from_profile(profile)
+    bus.kinematic = False        # present positions stay where the test puts them
+    port = VirtualPortHandler(bus)
+    drv = DynamixelDriver(profile, port_handler=port, sleep=lambda s: None, **kw)
+    return profile, bus, port, drv
+
+
+@pytest.mark.parametrize("name", ["op3", "bioloid_ax12"])
+def test_configure_start_and_stream(name):
+    profile, bus, _, drv = _rig(name)
+    drv.open()
+    drv.check_models()
+    drv.configure()
+    s = bus.servo(profile.servos[0].id)
+    assert s.get(Reg.RETURN_DELAY_TIME) == 0
+    if profile.protocol == 2.0:
+        assert s.get(Reg.OPERATING_MODE) == 3 and s.get(Reg.PROFILE_VELOCITY) > 0
+    drv.start()
+    assert all(v.torque_on for v in bus.servos)
+    target = profile.rest_pose_rad()
+    sent = drv.write_goals(target)
+    got = profile.to_rad([bus.servo(i).get(Reg.GOAL_POSITION) for i in profile.ids])
+    np.testing.assert_allclose(got, sent, atol=2 * np.pi / 1000)
+    drv.close()
+    assert not any(v.torque_on for v in bus.servos)
+
+
+def test_write_path_clips_to_limits_and_speed():
+    profile, bus, _, drv = _rig()
+    drv.open()
+    drv.start()
+    wild = np.full(profile.num_servos, 10.0)           # far outside every limit
+    sent = drv.write_goals(wild)
+    step = profile.velocity_limit_rad_s / profile.control_rate_hz
+    assert np.all(sent <= profile.upper_rad + 1e-9)
+    assert np.all(np.abs(sent - 0.0) <= step + 1e-9)    # started at zero: one tick at most
+    for _ in range(200):
+        sent = drv.write_goals(wild)
+    np.testing.assert_allclose(sent, profile.upper_rad)
+
+
+def test_model_mismatch_and_missing_servo_are_named():
+    profile, bus, _, drv = _rig()
+    bus.servos[12] = VirtualServo(13, "AX-12A")          # wrong model on ID 13 (r_knee)
+    drv.open()
+    with pytest.raises(BusError, match=r"r_knee \(ID 13\) is model 12"):
+        drv.check_models()
+    bus.servos[12].online = False
+    with pytest.raises(BusError, match=r"no answer .* r_knee \(ID 13\)"):
+        drv.check_models()
+
+
+@pytest.mark.parametrize("name, bits", [("op3", HW_OVERHEATING), ("bioloid_ax12", P1_OVERLOAD)])
+def test_hardware_error_triggers_safe_stop(name, bits):
+    profile, bus, _, drv = _rig(name, state_every=1)
+    drv.open()
+    drv.start()
+    for _ in range(3):
+        drv.write_goals(profile.rest_pose_rad())
+    victim = bus.servo(profile.ids[3])
+    victim.inject_hardware_error(bits)
+    with pytest.raises(BusError, match=rf"hardware error on servo {profile.servos[3].joint}"):
+        for _ in range(profile.num_servos + 2):      # Protocol 1.0 reads one servo per tick
+            drv.write_goals(profile.rest_pose_rad())
+    assert not drv.streaming
+    assert not any(v.torque_on for v in bus.servos)
+    with pytest.raises(BusError, match="not streaming"):
+        drv.write_goals(profile.rest_pose_rad())
+
+
+def test_lost_bus_triggers_safe_stop():
+    profile, bus, port, drv = _rig(state_every=1)
+    drv.open()
+    drv.start()
+    drv.write_goals(np.zeros(profile.num_servos))
+    for s in bus.servos:
+        s.online = False                              # every servo silent
+    with pytest.raises(BusError, match="bus lost"):
+        for _ in range(10):
+            drv.write_goals(np.zeros(profile.num_servos))
+    assert not drv.streaming and drv.counters.rx_timeouts > 0
+
+
+def test_unplugged_port_triggers_safe_stop():
+    profile, bus, port, drv = _rig(state_every=1)
+    drv.open()
+    drv.start()
+    port.ser.unplugged = True
+    with pytest.raises(BusError, match="bus lost"):
+        drv.write_goals(np.zeros(profile.num_servos))
+    assert not drv.streaming
+    drv.close()                                       # still safe
+
+
+def test_one_servo_disappearing_is_named():
+    profile, bus, _, drv = _rig(state_every=1)
+    drv.open()
+    drv.start()
+    bus.servo(7).online = False
+    with pytest.raises(BusError, match=r"r_hip_yaw \(ID 7\) stopped answering"):
+        for _ in range(10):
+            drv.write_goals(np.zeros(profile.num_servos))
+
+
+def test_close_eases_to_rest_then_torque_off():
+    profile = load_profile("op3")
+    bus = VirtualBus.from_profile(profile)
+    clock = Clock(bus)
+    drv = DynamixelDriver(profile, port_handler=VirtualPortHandler(bus), sleep=clock, ease_speed_dps=60)
+    drv.open()
+    drv.start()
+    drv.write_goals(np.zeros(profile.num_servos))
+    goals_seen = []
+    orig = drv._send
+
+    def spy(a):
+        goals_seen.append(np.array(a))
+        return orig(a)
+
+    drv._send = spy
+    drv.close()
+    np.testing.assert_allclose(goals_seen[-1], profile.rest_pose_rad(), atol=1e-9)
+    steps = np.abs(np.diff(np.array(goals_seen), axis=0)).max()
+    assert steps <= np.radians(60) / profile.control_rate_hz + 1e-9    # at the safe speed
+    assert not any(v.torque_on for v in bus.servos)
+    assert clock.t >= np.radians(30) / np.radians(60) - 0.05          # 30 deg of knee took >= 0.5 s
+
+
+def test_port_that_does_not_exist_is_named():
+    profile = load_profile("op3")
+    with pytest.raises(BusError, match="/dev/does-not-exist"):
+        DynamixelDriver(profile, port="/dev/does-not-exist").open()
+
+
+def test_sync_write_fits_the_bus_at_100_hz():
+    profile, bus, port, drv = _rig()
+    drv.open()
+    written = []
+    orig = port.ser.write
+    port.ser.write = lambda data: (written.append(len(data)), orig(data))[1]
+    drv.last_goal_rad = np.zeros(profile.num_servos)
+    drv.streaming = True
+    drv.write_goals(np.zeros(profile.num_servos))
+    assert written == [sync_write_bytes(20, 4, 2.0)] == [114]
+    for baud in (1_000_000, 2_000_000, 3_000_000, 4_000_000):
+        assert bus_time_s(written[0], baud) < 0.25 * 0.01              # < a quarter of a 10 ms tick
+    assert bus_time_s(written[0], 57_600) > 0.01                        # the 57600 default does not fit

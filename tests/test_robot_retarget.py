@@ -1,0 +1,124 @@
+"""Retargeting: known poses, limits and speed on random poses, balance, leg IK."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mdot_live import rotations as R
+from robot.kinematics import RobotKinematics, leg_ik, rot_x, rot_y
+from robot.profile import load_profile
+from robot.retarget import BASE_KNEE_RAD, Retargeter, direction_errors_deg
+
+OP3 = load_profile("op3")
+AX = load_profile("bioloid_ax12")
+
+
+def _pose(**aa):
+    from mdot_live.skeleton import JOINT_INDEX
+
+    rot = np.tile(np.eye(3), (24, 1, 1))
+    for name, v in aa.items():
+        rot[JOINT_INDEX[name]] = R.axis_angle_to_matrix(np.asarray(v, float))
+    return rot
+
+
+ARMS_DOWN = dict(left_shoulder=[0, 0, -math.pi / 2], right_shoulder=[0, 0, math.pi / 2])
+
+
+def test_arms_down_is_the_zero_pose_and_arms_out_is_roll():
+    rt = Retargeter(OP3, "upper")
+    a = rt.human_angles(_pose(**ARMS_DOWN))
+    for side in "lr":
+        assert abs(math.degrees(a[f"{side}_sho_roll"])) < 4 and abs(math.degrees(a[f"{side}_el"])) < 8
+    rt.reset()
+    out = rt.human_angles(_pose())                                     # SMPL rest: T-pose
+    assert math.degrees(out["l_sho_roll"]) > 75 and math.degrees(out["r_sho_roll"]) < -75
+
+
+def test_arm_forward_is_shoulder_pitch_and_elbow_bend_is_elbow():
+    rt = Retargeter(OP3, "upper")
+    # left arm down, then raised 90 deg forward (about SMPL x), elbow bent 90 deg forward
+    fwd = R.matrix_to_axis_angle(R.axis_angle_to_matrix(np.array([-math.pi / 2, 0, 0]))
+                                 @ R.axis_angle_to_matrix(np.array([0, 0, -math.pi / 2])))
+    a = rt.human_angles(_pose(left_shoulder=fwd, right_shoulder=ARMS_DOWN["right_shoulder"],
+                              right_elbow=[0, math.pi / 2, 0]))
+    assert math.degrees(a["l_sho_pitch"]) == pytest.approx(-90, abs=10)
+    assert math.degrees(a["r_el"]) == pytest.approx(-90, abs=10)
+
+
+def test_leg_ik_is_exact():
+    kin = RobotKinematics(OP3.urdf_path)
+    rng = np.random.default_rng(0)
+    names = ["l_hip_yaw", "l_hip_roll", "l_hip_pitch", "l_knee", "l_ank_pitch", "l_ank_roll"]
+    for _ in range(20):
+        q = dict(zip(names, rng.uniform([-.3, -.3, -.8, .1, -.5, -.3], [.3, .3, .2, 1.5, .5, .3])))
+        rt = rot_y(rng.uniform(-.2, .2)) @ rot_x(rng.uniform(-.1, .1))
+        f = kin.forward(q, rng.normal(0, .02, 3), rt)
+        sol = leg_ik(f["l_hip_roll_link"][0], rt, f["l_ankle_link"][0], f["l_foot"][1], 0.11, 0.11)
+        np.testing.assert_allclose(sol, [q[n] for n in names], atol=1e-7)
+
+
+def test_stable_mode_keeps_feet_planted_and_com_inside():
+    rt = Retargeter(OP3, "stable")
+    kin = rt.kin
+    zero = kin.forward({})
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        rot = R.axis_angle_to_matrix(rng.normal(0, 0.5, (24, 3)))
+        ang = rt.human_angles(rot)
+        assert rt.last_com_margin_m >= rt.margin_m - 1e-6 or rt.last_balance_scale == 0.0
+        knee, dx, dy, lean, roll = rt._stance_params(*rt._segments(rot))
+        k = rt.last_balance_scale
+        drop = 0.22 * (1 - math.cos(knee / 2))
+        f = kin.forward(ang, np.array([k * dx, k * dy, -drop]), rot_y(k * lean) @ rot_x(k * roll))
+        for s in "lr":
+            np.testing.assert_allclose(f[f"{s}_foot"][0], zero[f"{s}_foot"][0], atol=1e-6)
+            np.testing.assert_allclose(f[f"{s}_foot"][1], np.eye(3), atol=1e-6)
+
+
+def test_upper_mode_holds_a_fixed_stance():
+    rt = Retargeter(OP3, "upper")
+    rng = np.random.default_rng(2)
+    legs = [j for j in OP3.joint_names if "hip" in j or "knee" in j or "ank" in j]
+    first = None
+    for _ in range(5):
+        a = rt.human_angles(R.axis_angle_to_matrix(rng.normal(0, 0.6, (24, 3))))
+        v = [a[j] for j in legs]
+        first = v if first is None else first
+        np.testing.assert_allclose(v, first)
+    assert a["l_knee"] == pytest.approx(BASE_KNEE_RAD)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(["stable", "full", "upper"]), st.sampled_from(["op3", "bioloid_ax12"]),
+       st.integers(0, 2**32 - 1), st.floats(0.1, 3.0))
+def test_random_poses_never_break_limits_or_speed(mode, name, seed, scale):
+    profile = OP3 if name == "op3" else AX
+    rt = Retargeter(profile, mode)
+    rng = np.random.default_rng(seed)
+    step = profile.velocity_limit_rad_s / rt.control_rate_hz
+    prev = profile.rest_pose_rad()
+    for _ in range(8):
+        rot = R.axis_angle_to_matrix(rng.normal(0, scale, (24, 3)))
+        a = rt.retarget(rot)
+        assert np.all(a >= profile.lower_rad - 1e-12) and np.all(a <= profile.upper_rad + 1e-12)
+        assert np.all(np.abs(a - prev) <= step + 1e-12)
+        prev = a
+
+
+def test_unknown_mode_is_refused():
+    with pytest.raises(ValueError, match="stable, full, upper"):
+        Retargeter(OP3, "dance-wildly")
+
+
+def test_direction_errors_are_small_for_reachable_poses():
+    rt = Retargeter(OP3, "full")
+    rot = _pose(**ARMS_DOWN, left_elbow=[0, -0.8, 0], left_knee=[0.6, 0, 0], right_hip=[-0.4, 0, 0])
+    angles = rt.to_vector(rt.human_angles(rot))
+    err = direction_errors_deg(rt, rot, np.clip(angles, OP3.lower_rad, OP3.upper_rad))
+    assert max(err.values()) < 10, err
