@@ -148,3 +148,109 @@ def test_shared_dataset_sequence_loads(dance_dataset):
     seq = load_sequence(dance_dataset / "DANCE_W_22")
     assert seq.style == "waltz" and seq.has_audio and seq.points_cm.shape == (1022, 23, 3)
     assert seq.num_frames < seq.end_frame - seq.start_frame  # the quirk docs/data.md describes
+
+
+# ----------------------------------------------------------------------------------- download
+
+def _zip_dataset(tmp_path, rng) -> bytes:
+    import io
+    import zipfile
+
+    src = tmp_path / "src" / "dataset-master"
+    write_sequence(src / "DANCE_W_1", _points(rng, 200))
+    write_sequence(src / "DANCE_C_2", _points(rng, 150))
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for p in sorted(src.rglob("*")):
+            if p.is_file():
+                zf.write(p, p.relative_to(src.parent))
+    return buf.getvalue()
+
+
+class _Server:
+    """A local HTTP server that honours ``Range`` and cuts the first transfer short."""
+
+    def __init__(self, payload: bytes, cut_first_at: int | None):
+        import http.server
+        import threading
+
+        self.payload, self.cut, self.ranges = payload, cut_first_at, []
+        outer = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def log_message(self, *args):
+                pass
+
+            def do_GET(self):
+                rng_header = self.headers.get("Range")
+                outer.ranges.append(rng_header)
+                start = int(rng_header.split("=")[1].rstrip("-")) if rng_header else 0
+                body = outer.payload[start:]
+                self.send_response(206 if rng_header else 200)
+                if rng_header:
+                    self.send_header("Content-Range", f"bytes {start}-{len(outer.payload) - 1}/{len(outer.payload)}")
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                if outer.cut is not None:
+                    body, outer.cut = body[: outer.cut], None  # then drop the connection
+                self.wfile.write(body)
+
+        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+        self.thread.start()
+        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/dataset-master.zip"
+
+    def close(self):
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+def test_download_resumes_over_http(tmp_path, rng):
+    from training.download import download_dataset
+
+    payload = _zip_dataset(tmp_path, rng)
+    server = _Server(payload, cut_first_at=len(payload) // 3)
+    try:
+        with pytest.raises(DataError, match="run the command again to resume") as info:
+            download_dataset(tmp_path / "dest", url=server.url, progress=False)
+        assert server.url in str(info.value)
+        part = tmp_path / "dest" / ".download" / "dataset-master.zip.part"
+        assert part.stat().st_size == len(payload) // 3
+        root = download_dataset(tmp_path / "dest", url=server.url, progress=False)
+    finally:
+        server.close()
+    assert server.ranges == [None, f"bytes={len(payload) // 3}-"]
+    assert root == tmp_path / "dest" / "dataset-master"
+    assert [p.name for p in list_sequences(root)] == ["DANCE_C_2", "DANCE_W_1"]
+    assert load_sequence(root / "DANCE_W_1").num_frames == 200
+    assert not (tmp_path / "dest" / ".download").exists()
+
+
+def test_download_from_file_url_resumes_and_checks_content(tmp_path, rng):
+    from training.download import download_archive, download_dataset
+
+    archive = tmp_path / "a.zip"
+    archive.write_bytes(_zip_dataset(tmp_path, rng))
+    url = archive.resolve().as_uri()
+    part = tmp_path / "out" / "a.zip.part"
+    part.parent.mkdir()
+    part.write_bytes(archive.read_bytes()[:100])  # an earlier, interrupted attempt
+    assert download_archive(url, tmp_path / "out" / "a.zip", progress=False).read_bytes() == archive.read_bytes()
+    assert len(list_sequences(download_dataset(tmp_path / "d2", url=url, progress=False))) == 2
+    from mdot_live.cli import main
+
+    assert main(["data", "download", "--dest", str(tmp_path / "d5"), "--url", url]) == 0
+    assert len(list_sequences(tmp_path / "d5" / "dataset-master")) == 2
+    junk = tmp_path / "junk.zip"
+    junk.write_bytes(b"this is not an archive")
+    with pytest.raises(DataError, match="neither a zip nor a tar"):
+        download_dataset(tmp_path / "d3", url=junk.resolve().as_uri(), progress=False)
+    with pytest.raises(DataError, match="no such file"):
+        download_dataset(tmp_path / "d4", url=(tmp_path / "absent.zip").resolve().as_uri(), progress=False)
+
+
+def test_download_unreachable_server_names_the_url(tmp_path):
+    from training.download import download_archive
+
+    with pytest.raises(DataError, match=r"http://127.0.0.1:9/x.zip: download failed"):
+        download_archive("http://127.0.0.1:9/x.zip", tmp_path / "x.zip", timeout_s=2, progress=False)
