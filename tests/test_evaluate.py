@@ -162,7 +162,7 @@ def tiny_checkpoint(path):
                                       decoder_dim=16))
     seed = (torch.eye(3).expand(2, 24, 3, 3).clone(), torch.tensor([[0.0, 0.9, 0.0]] * 2))
     ckpt = checkpoint_from_model(model, feature_config=fc.to_dict(), styles=list(STYLE_PERIOD_S),
-                                 seed_poses={s: seed for s in STYLE_PERIOD_S}, metadata={"config_name": "no_gw"})
+                                 seed_poses={s: seed for s in STYLE_PERIOD_S}, metadata={"method": "mdot", "config": {"gw_weight": 0.0}})
     return save_checkpoint(path, ckpt)
 
 
@@ -182,13 +182,14 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     out = tmp_path / "reports" / "tiny"
     rc = main(["eval", "--data", str(tmp_path / "no_dataset_here"), "--out", str(out), "--cache", str(tmp_path / "cache"),
                "--raw-cache", str(tmp_path / "raw"), "--split", str(split), "--classifier", str(clf),
-               "--checkpoint", str(ck), "--no-shipped", "--seeds", "2", "--trials", "4", "--fid-trials", "3"])
+               "--checkpoint", str(ck), "--no-shipped", "--controls", "--seeds", "2", "--trials", "4", "--fid-trials", "3"])
     assert rc == 0
     blob = json.loads((out / "results.json").read_text())
     res = blob["results"]
-    assert set(res) == {"Ground truth (train split)", "Ground truth (raw)", "Ground truth (re-timed)", "no_gw"}
-    assert blob["paper_rows"]["no_gw"] == "Ablation: Remove GW"
-    gen = res["no_gw"]
+    assert set(res) == {"Ground truth (train split)", "Ground truth (raw)", "Ground truth (re-timed)", "no_gw (tiny)",
+                        "control: no_gw (tiny), other song's music", "control: no_gw (tiny), untrained"}
+    assert blob["paper_rows"]["no_gw (tiny)"] == "Ablation: Remove GW"
+    gen = res["no_gw (tiny)"]
     for metric in ("beat_matching", "beat_matching_chance", "fid", "fid_k", "fid_g", "diversity", "multimodality", "pfc"):
         assert metric in gen, metric
     assert "tango" in gen["beat_matching"]  # no tango test song: danced on the others' music

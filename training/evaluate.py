@@ -99,6 +99,7 @@ class Dance:
     beats_s: np.ndarray | None
     cross_style: bool = False
     offset_s: float = 0.0  # time of frame 0 on the sequence's music clock
+    motion: Motion | None = None  # kept for seed 0 (pose strips)
 
 
     @property
@@ -110,7 +111,8 @@ class Dance:
 
 def ground_truth_dances(sequences: Iterable[EvalSequence], method: str) -> list[Dance]:
     """The ground-truth dance of every sequence that has one (music beats on its own clock)."""
-    return [Dance(method, s.name, s.style, 0, M.joint_positions(s.motion), np.asarray(s.beats_s, float))
+    return [Dance(method, s.name, s.style, 0, M.joint_positions(s.motion), np.asarray(s.beats_s, float),
+                  motion=M.resample_motion(s.motion))
             for s in sequences if s.motion is not None and s.style is not None]
 
 
@@ -119,24 +121,30 @@ def generate_dances(generate: Callable[..., Motion], styles: Sequence[str], sequ
     """``n_seeds`` dances per sequence from ``generate(music, durations, style, seed) -> Motion``.
 
     Each sequence is danced in its own style; a style of ``styles`` that no sequence has is danced
-    on every sequence (``cross_style``), as is every style when ``all_styles`` (new music).
+    on every sequence (``cross_style``: ``n_seeds`` dances on the first, one on each other), and
+    every style is danced ``n_seeds`` times on every sequence when ``all_styles`` (new music).
     """
     own = {s.style for s in sequences if s.style is not None}
     jobs = []
-    for seq in sequences:
+    for i, seq in enumerate(sequences):
         if seq.style is not None and seq.style in styles and not all_styles:
-            jobs.append((seq, seq.style, False))
+            jobs.append((seq, seq.style, False, n_seeds))
         for st in styles:
-            if all_styles or (st not in own and st != seq.style):
-                jobs.append((seq, st, not all_styles))
+            if all_styles:
+                jobs.append((seq, st, False, n_seeds))
+            elif st not in own and st != seq.style:
+                # a style with no test song: all seeds on the first song (multimodality), one on the others
+                jobs.append((seq, st, True, n_seeds if i == 0 else 1))
     out = []
-    for seq, style, cross in jobs:
+    for seq, style, cross, seeds in jobs:
         if len(seq.durations_s) < 2:
             continue
         beats = np.asarray(seq.beats_s, float)[seq.first_beat:] - seq.start_s
-        for seed in range(n_seeds):
+        for seed in range(seeds):
             motion = generate(seq.music, seq.durations_s, style, seed)
-            out.append(Dance(method, seq.name, style, seed, M.joint_positions(motion), beats, cross, seq.start_s))
+            motion = M.resample_motion(motion)
+            out.append(Dance(method, seq.name, style, seed, M.joint_positions(motion), beats, cross, seq.start_s,
+                             motion if seed == 0 else None))
     return out
 
 
@@ -379,7 +387,8 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
     ----------
     reference : the real dances of the training split (the data distribution for FID).
     ground_truth : method name -> ground-truth dances of the test split (e.g. raw and re-timed).
-    generators : method name -> (``generate(music, durations, style, seed) -> Motion``, styles).
+    generators : method name -> (``generate(music, durations, style, seed) -> Motion``, styles), or
+        (generate, styles, sequences) to dance on other inputs than ``test_sequences`` (controls).
     test_sequences : test music with ground truth; ``new_music``: music without dances.
     """
     t0 = time.time()
@@ -390,9 +399,11 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
     data_speed, data_accel = M.speed_accel_percentiles([d.positions for d in reference], q=(95.0,))
     data_speed, data_accel = data_speed[0], data_accel[0]
     all_dances: dict[str, list[Dance]] = dict(ground_truth)
-    for name, (gen, gen_styles) in generators.items():
+    for name, spec in generators.items():
         tg = time.time()
-        all_dances[name] = generate_dances(gen, gen_styles, test_sequences, name, cfg.n_seeds)
+        gen, gen_styles = spec[0], spec[1]
+        seqs = spec[2] if len(spec) > 2 else test_sequences
+        all_dances[name] = generate_dances(gen, gen_styles, seqs, name, cfg.n_seeds)
         log(f"  generated {len(all_dances[name])} dances for {name} in {time.time() - tg:.1f} s")
     results: dict[str, dict[str, dict[str, object]]] = {}
     ref_self = _pool_features(reference, styles, n_pool, rng, classifier)
@@ -412,8 +423,10 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
         log(f"  scored {name} in {time.time() - tm:.1f} s")
     out = EvalResult(results, all_dances, {"wall_s": 0.0})
     if new_music:
-        for name, (gen, gen_styles) in generators.items():
-            dances = generate_dances(gen, gen_styles, new_music, name, cfg.n_seeds, all_styles=True)
+        for name, spec in generators.items():
+            if len(spec) > 2:
+                continue  # controls are defined on the test songs only
+            dances = generate_dances(spec[0], spec[1], new_music, name, cfg.n_seeds, all_styles=True)
             res = _beat_metrics(dances, cfg)
             res.update(_spread_metrics(dances, classifier, cfg, rng, multimodal=True))
             out.new_music[name] = {k: v for k, v in res.items() if v}
@@ -534,45 +547,25 @@ def _strip_dances(ev: EvalResult, sequences: Sequence[EvalSequence]) -> tuple[st
     return pick, rows
 
 
-def _draw_strip(rows: list[tuple[str, Dance]], path: Path, seconds: int, start_s: float) -> Path:
-    """Stick figures at 1 s intervals, one row per method, all at the same music times."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from mdot_live.skeleton import PARENTS
-
-    fig, axes = plt.subplots(len(rows), seconds, figsize=(1.1 * seconds + 1.5, 1.5 * len(rows)), dpi=100,
-                             squeeze=False)
-    for r, (method, d) in enumerate(rows):
-        for c in range(seconds):
-            ax = axes[r, c]
-            ax.set_axis_off()
-            frame = int(round((start_s + c - d.offset_s) * M.EVAL_FPS))
-            if 0 <= frame < d.num_frames:
-                p = d.positions[frame] - d.positions[frame, 0] * np.array([1, 0, 1])
-                for j, pj in enumerate(PARENTS):
-                    if pj >= 0:
-                        ax.plot([p[j, 0], p[pj, 0]], [p[j, 1], p[pj, 1]], "k-", lw=1.2)
-            ax.set_xlim(-0.9, 0.9)
-            ax.set_ylim(-0.2, 2.0)
-            ax.set_aspect("equal")
-            if r == 0:
-                ax.set_title(f"{c} s", fontsize=7)
-        axes[r, 0].text(-1.0, 0.9, method, fontsize=7, ha="right", va="center", transform=axes[r, 0].transData)
-    fig.subplots_adjust(left=0.22, wspace=0.05, hspace=0.1)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
 def write_strip(ev: EvalResult, sequences: Sequence[EvalSequence], out_dir: Path, seconds: int = 8) -> Path | None:
-    """``strip.png``: every method's dance on the same test song, poses at 1 s intervals."""
+    """``strip.png``: every method's dance on the same test song, poses at 1 s intervals from the
+    same music time (the paper's Fig. 4), drawn by :func:`mdot_live.render.render_strip`."""
+    from mdot_live.render import render_strip
+
     pick, rows = _strip_dances(ev, sequences)
+    rows = [(m, d) for m, d in rows if d.motion is not None]
     if not rows:
         return None
     start_s = max(d.offset_s for _, d in rows)
-    return _draw_strip(rows, out_dir / "strip.png", seconds, start_s)
+    motions, titles = [], []
+    for method, d in rows:
+        k = int(round((start_s - d.offset_s) * d.motion.fps))
+        n = int(seconds * d.motion.fps) + 1
+        if k + 1 >= d.motion.num_frames:
+            continue
+        motions.append(Motion(d.motion.rotations[k:k + n], d.motion.root_translation[k:k + n], d.motion.fps))
+        titles.append(f"{method} ({pick}, from {start_s:.1f} s)")
+    return render_strip(out_dir / "strip.png", motions, titles, interval_s=1.0, max_poses=seconds)
 
 
 def _beat_cell(res: dict, style: str) -> str:
@@ -795,6 +788,19 @@ def music_sequence(path: str | Path, feature_config) -> EvalSequence:
         raise DataError(f"{path}: fewer than three beats found; cannot evaluate on it")
     music = beat_features(frames, feature_fps=feature_config.sr / feature_config.hop_length, beat_times_s=beats)
     return EvalSequence(Path(path).stem, None, beats, music, np.diff(beats), 0, None)
+
+
+def swapped_music(sequences: Sequence[EvalSequence]) -> list[EvalSequence]:
+    """Control inputs: each song keeps its beats and durations but gets the per-beat music features
+    of the next song (cyclically; tiled or cut to its number of beats). A generator whose beat
+    matching does not drop here puts its accents on the beat from the beat timing alone."""
+    out = []
+    for i, seq in enumerate(sequences):
+        other = sequences[(i + 1) % len(sequences)].music
+        reps = int(np.ceil(len(seq.music) / max(len(other), 1)))
+        music = np.concatenate([other] * reps)[: len(seq.music)]
+        out.append(EvalSequence(seq.name, seq.style, seq.beats_s, music, seq.durations_s, seq.first_beat, seq.motion))
+    return out
 
 
 def default_cache(data_dir: str | Path) -> Path:

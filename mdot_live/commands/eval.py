@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--classifier", type=Path, default=None,
                    help="style classifier for FID features (default: the shipped one)")
     p.add_argument("--no-shipped", action="store_true", help="skip the shipped checkpoint")
+    p.add_argument("--controls", action="store_true",
+                   help="add two control rows for the first generator: the same weights dancing to another "
+                        "song's music features (same beats), and the same network untrained (random weights)")
     p.add_argument("--seeds", type=int, default=5, help="dances per test song and generator (default 5)")
     p.add_argument("--trials", type=int, default=20, help="diversity / multimodality trials (default 20)")
     p.add_argument("--fid-trials", type=int, default=10, help="FID clip draws (default 10)")
@@ -45,16 +48,30 @@ def _label_and_path(spec: str) -> tuple[str | None, Path]:
 
 
 def _generator_label(gen, path: Path | None) -> str:
-    meta = {}
-    for attr in ("meta", "metadata", "training"):
-        value = getattr(gen, attr, None)
-        if isinstance(value, dict):
-            meta = value
-            break
-    name = meta.get("config_name") or meta.get("name") or meta.get("config")
-    if isinstance(name, str) and name:
-        name = Path(name).stem
-    return str(name or (path.stem if path is not None else "shipped"))
+    """A row name from the checkpoint's training metadata: its method (``no_gw`` for MDOT-Net
+    trained without the GW term), and the file's stem."""
+    meta = getattr(gen, "metadata", {}) or {}
+    cfg = meta.get("config") if isinstance(meta.get("config"), dict) else {}
+    kind = str(meta.get("method") or cfg.get("method") or "")
+    if kind == "mdot" and float(cfg.get("gw_weight", 1.0)) == 0.0:
+        kind = "no_gw"
+    stem = path.stem if path is not None else "shipped"
+    return f"{kind} ({stem})" if kind else stem
+
+
+def _untrained(gen):
+    """The same generator with freshly initialised weights (seed 0): a control for beat metrics."""
+    import torch
+
+    from mdot_live.model import MDOTGenerator
+
+    torch.manual_seed(0)
+    fresh = MDOTGenerator(gen.config)
+    fresh.music_mean.copy_(gen.model.music_mean)
+    fresh.music_std.copy_(gen.model.music_std)
+    fresh.eval()
+    gen.model = fresh
+    return gen
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,6 +112,13 @@ def run(args: argparse.Namespace) -> int:
         generators[name] = (gen.generate, list(gen.styles))
         feature_configs[name] = gen.feature_config
         paper_rows[name] = E.paper_row_for(name if label != "MDOT-Net (shipped)" else "mdot")
+    if args.controls and specs:
+        first_name, (first_path) = next(iter(generators)), specs[0][1]
+        g = Generator.load(first_path)
+        generators[f"control: {first_name}, other song's music"] = (g.generate, list(g.styles),
+                                                                    E.swapped_music(sequences))
+        u = _untrained(Generator.load(first_path))
+        generators[f"control: {first_name}, untrained"] = (u.generate, list(u.styles))
     for name in ground_truth:
         paper_rows[name] = "Ground Truth"
     new_music = []
@@ -114,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
                     test_sequences=sequences, classifier=classifier, new_music=new_music, cfg=cfg)
     ev.info.update({"data": str(args.data), "cache": str(cache), "raw_timing": not args.no_raw,
                     "test_sequences": [s.name for s in sequences], "train_sequences": [s.name for s in train],
-                    "checkpoints": {n: str(p) for (n, _), (_, p) in zip(generators.items(), specs)},
+                    "checkpoints": {n: str(p or "shipped") for n, (_, p) in zip(generators, specs)},
                     "classifier": getattr(classifier, "meta", {}), "seeds": args.seeds,
                     "new_music": [s.name for s in new_music]})
     header = (f"# Evaluation results\n\nTest sequences: {', '.join(s.name for s in sequences)}; "
