@@ -119,12 +119,15 @@ class Recorder:
         self.close()
 
 
-def render_recording(motion: Motion, video_path: str | Path, *, audio: np.ndarray | None = None,
-                     sr: int | None = None) -> Path:
-    """Stick-figure video of a recorded motion (music muxed in when given), via :mod:`mdot_live.render`."""
-    from mdot_live import render
+def render_recording(motion: Motion, video_path: str | Path, *, audio_path: str | Path | None = None,
+                     title: str | None = None) -> Path:
+    """Stick-figure video (``.mp4`` or ``.gif``) of a recorded motion, music muxed in when given.
 
-    return render.render_video(video_path, [motion], audio=audio, sr=sr)
+    Rendered afterwards by :func:`mdot_live.render.render_motions`, never during the performance.
+    """
+    from mdot_live.render import render_motions
+
+    return render_motions(video_path, [motion], [title] if title else None, audio_path=audio_path)
 
 
 class StatusLine:

@@ -58,6 +58,7 @@ def test_perform_records_a_file_for_its_whole_duration_deterministically(fake_ge
     assert ma.fps == 50.0 and abs(ma.num_frames / ma.fps - 6.0) <= 1 / 50
     np.testing.assert_array_equal(ma.rotations, mb.rotations)
     assert np.ptp(ma.root_translation[:, 0]) > 0.01  # it danced, not only idled
+    assert a.with_suffix(".bvh").read_text().startswith("HIERARCHY")
 
 
 def test_perform_without_beat_lock_runs(fake_generator, song, tmp_path):

@@ -30,7 +30,8 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", default=None, help="serial port of the robot for --output robot")
     p.add_argument("--gui", action="store_true", help="show the simulator window")
     p.add_argument("--record", type=Path, default=Path("out/perform/performance.npz"),
-                   help="recording (.npz; a .bvh and a .mp4 beside it), default out/perform/performance.npz")
+                   help="recording (.npz; a .bvh, a .mp4 and for the demo its music .wav beside it), "
+                        "default out/perform/performance.npz")
     p.add_argument("--no-record", action="store_true", help="no recording and no video")
     p.add_argument("--no-video", action="store_true", help="no video at the end")
     p.add_argument("--checkpoint", type=Path, default=None, help="generator checkpoint (default: the shipped one)")
@@ -81,11 +82,16 @@ def run(args: argparse.Namespace) -> int:
     gen = Generator.load(args.checkpoint)
     sr = gen.feature_config.sr
     style_hint = None
-    music_y = None
+    music_path = None  # the music muxed into the video
     if args.input == "demo":
         music, style_hint = demo_music(args.style, duration_s=args.duration_s, tempo_bpm=args.tempo_bpm, sr=sr,
                                        seed=args.seed)
-        music_y = music.y
+        if not args.no_record:
+            import soundfile as sf
+
+            music_path = args.record.with_name(args.record.stem + "_music.wav")
+            music_path.parent.mkdir(parents=True, exist_ok=True)
+            sf.write(music_path, music.y, sr)
         source = audio_in.ArraySource(music.y, sr=sr, fast=args.fast, name=f"demo music ({style_hint})")
         if args.style != "auto":
             style_hint = None
@@ -94,15 +100,12 @@ def run(args: argparse.Namespace) -> int:
         source = audio_in.MicSource(device, sr=sr)
     else:
         source = audio_in.file_source(args.input, sr=sr, fast=args.fast)
-        music_y = source.y
+        music_path = Path(args.input)
 
     sinks = []
     recorder = None
     if not args.no_record:
-        bvh = args.record.with_suffix(".bvh")
-        if not _has_bvh():
-            print("mdot perform: BVH export (mdot_live.bvh) is not available; recording .npz only")
-        recorder = Recorder(args.record, rate_hz=args.rate, bvh_path=bvh if _has_bvh() else None)
+        recorder = Recorder(args.record, rate_hz=args.rate, bvh_path=args.record.with_suffix(".bvh"))
         sinks.append(recorder)
     # The simulator and the robot run on their own threads in real time (the control loop keeps
     # its rate); with --fast every pose reaches them, in order, for a deterministic result.
@@ -127,18 +130,14 @@ def run(args: argparse.Namespace) -> int:
     if recorder is not None and recorder.motion is not None:
         print(f"  recording: {recorder.npz_path}" + (f", {recorder.bvh_path}" if recorder.bvh_path else ""))
         if not args.no_video and not report.interrupted:
-            video = render_recording(recorder.motion, args.record.with_suffix(".mp4"), audio=music_y, sr=sr)
+            print("  rendering the video ...", flush=True)
+            video = render_recording(recorder.motion, args.record.with_suffix(".mp4"), audio_path=music_path,
+                                     title=f"mdot perform: {source.name}")
             print(f"  video: {video}")
     if report.interrupted:
         print("mdot perform: interrupted; outputs closed and recording written")
         return 130
     return 0
-
-
-def _has_bvh() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("mdot_live.bvh") is not None
 
 
 def summary(report) -> str:
