@@ -78,6 +78,7 @@ def test_prepare_writes_the_agreed_format_and_reports(small_dataset, tmp_path):
     assert 0.9 - 1e-9 <= seq["retiming"]["warp"]["rate_min"] <= seq["retiming"]["warp"]["rate_max"] <= 1.1 + 1e-9
     style = total["styles"]["waltz"]
     assert {"beat_matching_before", "beat_matching_after", "chance_before", "chance_after", "warp_rate_min"} <= set(style)
+    assert set(seq["timing_evidence"]) == {"contiguous", "spread", "to_end"}
     c9 = report["sequences"]["DANCE_C_9"]
     assert not c9["has_audio"] and c9["retiming"] is None and c9["frames"] == 150
 

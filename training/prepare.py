@@ -35,7 +35,7 @@ from mdot_live.paths import cache_dir as default_cache_dir
 from mdot_live.skeleton import CANONICAL_BONE_LENGTHS_M, forward_kinematics
 from training import dataset, ik, retime
 from training.dataset import DANCE_FPS, TangSequence, check_song_duration, list_sequences, load_sequence, song_duration_s
-from training.metrics import beat_matching, beat_matching_chance, dance_beats
+from training.metrics import beat_matching, beat_matching_chance, dance_beats, mean_joint_speed
 
 __all__ = ["PREP_VERSION", "TIMINGS", "PreparedSequence", "load_prepared", "prepare_dataset", "prepare_sequence"]
 
@@ -107,8 +107,6 @@ def _motion_beats(positions: np.ndarray) -> np.ndarray:
     """Beats of a dance without music: librosa's tracker on the inverted mean joint speed."""
     import librosa
 
-    from training.metrics import mean_joint_speed
-
     speed = mean_joint_speed(positions, DANCE_FPS)
     env = np.maximum(0.0, np.median(speed) - speed)  # peaks at the speed minima
     hop = 1
@@ -164,6 +162,10 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed",
         song_beats = offline_beats(y=y, sr=config.sr)
         raw_beats = song_beats[(song_beats >= start_s) & (song_beats <= raw_end_s)] - start_s
         before = _beats_report(fit.positions_m, raw_beats)
+        report["timing_evidence"] = retime.timing_evidence(
+            np.round(dance_beats(fit.positions_m, fps) * fps).astype(int), mean_joint_speed(fit.positions_m, fps),
+            fps=fps, n_frames=seq.num_frames, start_s=start_s, end_s=seq.end_frame / fps, song_beats_s=song_beats,
+            onset=frames[:, config.onset_column], onset_fps=feature_fps)
         if timing == "raw":
             u0 = start_s
             rot, trans = fit.rotations, fit.root_translation
@@ -275,6 +277,17 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
                 tot = sum(r["dance_beats"] for r in rs)
                 s[f"beat_matching_{when}"] = sum(r["matched"] for r in rs) / tot if tot else float("nan")
                 s[f"chance_{when}"] = sum(r["chance_matched"] for r in rs) / tot if tot else float("nan")
+        ev = [e["timing_evidence"] for e in es if e.get("timing_evidence")]
+        if ev:
+            s["timing_evidence"] = {}
+            for reading in ev[0]:
+                tot = sum(x[reading]["dance_beats"] for x in ev)
+                s["timing_evidence"][reading] = {
+                    "beat_matching": sum(x[reading]["matched"] for x in ev) / tot if tot else float("nan"),
+                    "chance": sum(x[reading]["chance_matched"] for x in ev) / tot if tot else float("nan"),
+                    "xcorr_lag0_mean": float(np.mean([x[reading]["xcorr_lag0"] for x in ev])),
+                    "xcorr_best_mean": float(np.mean([x[reading]["xcorr_best"] for x in ev])),
+                    "xcorr_best_lag_s": [x[reading]["xcorr_best_lag_s"] for x in ev]}
         warps = [e["retiming"]["warp"] for e in es if e.get("retiming") and "warp" in e["retiming"]]
         if warps:
             s["warp_rate_min"] = min(w["rate_min"] for w in warps)

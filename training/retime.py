@@ -28,7 +28,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from mdot_live import rotations as R
 
-__all__ = ["TimeWarp", "fit_warp", "resample_motion_at"]
+__all__ = ["TimeWarp", "fit_warp", "resample_motion_at", "timing_evidence"]
 
 
 @dataclass
@@ -166,3 +166,45 @@ def resample_motion_at(rotations: np.ndarray, root_translation: np.ndarray, fram
     rot = R.slerp_matrix(r0, r1, np.broadcast_to(w[:, None], (len(w), rotations.shape[1])))
     trans = root_translation[i0] * (1 - w[:, None]) + root_translation[i1] * w[:, None]
     return rot.astype(np.float32), trans.astype(np.float32)
+
+
+def timing_evidence(dance_beat_frames: np.ndarray, speed: np.ndarray, *, fps: float, n_frames: int,
+                    start_s: float, end_s: float, song_beats_s: np.ndarray, onset: np.ndarray,
+                    onset_fps: float, max_lag_s: float = 1.0) -> dict:
+    """How well three readings of the files' timing put the dance on its music.
+
+    Readings of frame ``k``'s song time: ``contiguous`` from ``start_s`` (``start_s + k / fps``),
+    ``spread`` evenly over ``[start_s, end_s]``, and ``to_end`` (contiguous, ending at ``end_s``).
+    For each: beat matching of the dance beats against the song beats and its chance level, and
+    the normalised cross-correlation of the song's onset strength with the negated joint speed
+    (accents are speed minima) at lag 0 and at its best lag within ``+-max_lag_s``.
+    """
+    from training.metrics import beat_matching, beat_matching_chance
+
+    k = np.arange(n_frames, dtype=np.float64)
+    readings = {
+        "contiguous": start_s + k / fps,
+        "spread": start_s + k * (end_s - start_s) / max(n_frames, 1),
+        "to_end": end_s - (n_frames - k) / fps,
+    }
+    t_onset = (np.arange(len(onset)) + 1) / onset_fps
+    z = lambda x: (x - x.mean()) / (x.std() + 1e-12)
+    out = {}
+    for name, times in readings.items():
+        beats = times[np.asarray(dance_beat_frames, dtype=int)]
+        inside = song_beats_s[(song_beats_s >= times[0]) & (song_beats_s <= times[-1])]
+        bm = beat_matching(beats, inside)
+        ch = beat_matching_chance(beats, inside) if inside.size >= 2 else None
+        lags = np.arange(-int(max_lag_s * fps), int(max_lag_s * fps) + 1)
+        acc = z(-speed)
+        corr = []
+        for lag in lags:
+            env = np.interp(times + lag / fps, t_onset, onset, left=0.0, right=0.0)
+            corr.append(float(np.mean(z(env) * acc)))
+        corr = np.array(corr)
+        best = int(np.argmax(corr))
+        out[name] = {"matched": bm.matched, "dance_beats": bm.total, "ratio": bm.ratio,
+                     "chance_matched": ch.matched if ch else float("nan"),
+                     "xcorr_lag0": float(corr[lags == 0][0]), "xcorr_best": float(corr[best]),
+                     "xcorr_best_lag_s": float(lags[best] / fps)}
+    return out
