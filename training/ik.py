@@ -14,10 +14,12 @@ primary one that the bone matches exactly and a secondary one that fixes the twi
 ``G = B(obs) B(rest)^T`` with ``B(d, s) = [d, s_perp, d x s_perp]``:
 
 - pelvis: hip line (primary), waist point above the hip midpoint (secondary);
-- spine3 (chest): shoulder line, mid-shoulder above the waist; spine1, spine2, spine3 share the
-  pelvis -> chest rotation equally (a third of its axis-angle each), collars stay at rest;
+- spine3 (chest): shoulder line, mid-shoulder above the waist, then turned until the fit's trunk
+  (hip midpoint -> shoulder midpoint) points like the observed one; spine1, spine2, spine3 share
+  the pelvis -> chest rotation equally (a third of its axis-angle each); the collars take the
+  smallest rotation pointing their bone at the observed shoulders;
 - hips/knees: thigh/shin (primary), knee hinge axis ``thigh x shin`` (secondary), blended with
-  ``foot x thigh`` when the leg is straight;
+  ``foot x thigh`` when the leg is straight or hyperextended;
 - ankles: ankle -> toe (primary), foot plane normal ``(toe - ankle) x (heel - ankle)``;
 - shoulders/elbows: upper arm/forearm, elbow hinge axis ``upper x forearm``, taken from the
   nearest frame in time where the elbow is bent when it is straight;

@@ -3,18 +3,10 @@
 The copy of the Tang et al. data here has lost its beat-level sync (docs/data.md): the tempo of
 dance and song agree, the phase does not. Preparation therefore warps each sequence's time
 ``tau(t)`` (raw song clock -> re-timed song clock) so that the dancer's kinematic accents (local
-minima of the mean joint speed) land on the offline music beats:
+minima of the mean joint speed) land on the offline music beats, by dynamic programming over the
+warp's shift with the local rate bounded (:func:`fit_warp`).
 
-1. accents ``a_i`` (seconds, raw clock) and beats ``b_j`` (seconds, song clock) are paired by
-   dynamic programming: a monotone chain of pairs ``(a_i, b_j)`` with ``|b_j - a_i| <= max_shift_s``
-   whose consecutive pairs imply a rate ``(b_j' - b_j) / (a_i' - a_i)`` within
-   ``[1 - max_rate_dev, 1 + max_rate_dev]``, maximising the number of pairs (ties: least
-   ``sum |log rate|``);
-2. ``tau`` is piecewise linear through the pairs (slope 1 outside them), its slope is smoothed
-   with a Gaussian (a convex average, so it stays within the rate bounds) and integrated, and
-   the result is shifted by the least-squares offset onto the pairs.
-
-Choosing the pairs maximises beat matching by construction: the re-timed ground truth is an
+Choosing the warp this way maximises beat matching by construction: the re-timed ground truth is an
 upper reference, not a measurement of the data. Its figures are reported next to the raw timing's
 and next to chance (:func:`training.metrics.beat_matching_chance`).
 """
