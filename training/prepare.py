@@ -304,7 +304,9 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
             k: float(sum(e["ik_composite_direction_error_deg"][k]["mean"] * e["raw_frames"] for e in ok)
                      / max(sum(e["raw_frames"] for e in ok), 1))
             for k in (ok[0]["ik_composite_direction_error_deg"] if ok else {})},
-        "styles": styles, "problems": problems, "elapsed_s": elapsed_s,
+        "styles": styles, "problems": problems,
+        "elapsed_s": elapsed_s,  # wall time of the run that wrote this report (skips included)
+        "prepare_s_sum": float(sum(e.get("prepare_s", 0.0) for e in ok)),  # when each was prepared
     }
     return {"total": total, "sequences": {e["name"]: e for e in entries}}
 
@@ -312,12 +314,14 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
 def _work(args: tuple) -> tuple[str, dict | None, dict | None]:
     folder, out_path, timing, config_dict, h = args
     config = FeatureConfig.from_dict(config_dict)
+    t0 = time.perf_counter()
     try:
         seq = load_sequence(folder)
         prepared = prepare_sequence(seq, timing=timing, config=config)
     except MdotError as exc:
         return Path(folder).name, None, {"sequence": Path(folder).name, "error": str(exc)}
     prepared.report["input_hash"] = h
+    prepared.report["prepare_s"] = time.perf_counter() - t0
     save_prepared(Path(out_path), prepared, input_hash=h, config=config)
     return prepared.name, prepared.report, None
 
