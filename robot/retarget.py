@@ -44,11 +44,17 @@ HIP_OFFSET = {"l": np.array([0.0, 0.04, -0.1185]), "r": np.array([0.0, -0.04, -0
 
 # Stable-mode bounds.
 BASE_KNEE_RAD = math.radians(20.0)
-MAX_EXTRA_KNEE_RAD = math.radians(40.0)
+MAX_EXTRA_KNEE_RAD = math.radians(30.0)
 MAX_SWAY_M = 0.022
-MAX_SHIFT_X_M = 0.012
-MAX_LEAN_RAD = math.radians(8.0)
+MAX_SHIFT_X_M = 0.006
+MAX_LEAN_RAD = math.radians(4.0)
 MAX_ROLL_RAD = math.radians(5.0)
+# How fast the stance (knee, dx, dy, lean, roll) may change: speed per second and acceleration
+# per second squared. Slow enough that the coupled leg joints never meet their velocity limits
+# (which would tilt the feet), and the acceleration bound keeps the inertial shift of the zero
+# moment point (about z_com * a / g) to a centimetre or two, so the feet do not rock.
+STANCE_SPEED = np.array([math.radians(90.0), 0.06, 0.06, math.radians(30.0), math.radians(20.0)])
+STANCE_ACCEL = np.array([math.radians(600.0), 0.4, 0.4, math.radians(200.0), math.radians(150.0)])
 
 
 def _decompose_yxz(q: np.ndarray) -> tuple[float, float]:
@@ -56,6 +62,15 @@ def _decompose_yxz(q: np.ndarray) -> tuple[float, float]:
     b = math.asin(max(-1.0, min(1.0, -q[1, 2])))
     a = math.atan2(q[0, 2], q[2, 2])
     return a, b
+
+
+def _bounded_follow(x: np.ndarray, v: np.ndarray, target: np.ndarray, v_max: np.ndarray,
+                    a_max: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """One step toward ``target`` with speed and acceleration bounds (braking in time)."""
+    e = target - x
+    v_want = np.sign(e) * np.minimum(v_max, np.sqrt(2.0 * a_max * np.abs(e)))
+    v = v + np.clip(v_want - v, -a_max * dt, a_max * dt)
+    return x + v * dt, v
 
 
 def _wrap(a: float) -> float:
@@ -109,6 +124,8 @@ class Retargeter:
         self._prev_raw: np.ndarray | None = None
         self._cmd = self.profile.rest_pose_rad() if angles_rad is None else np.asarray(angles_rad, float).copy()
         self._prev_pitch = {"l": 0.0, "r": 0.0}
+        self._stance: np.ndarray | None = None
+        self._stance_v = np.zeros(5)
         self.last_balance_scale = 1.0
         self.last_com_margin_m = float("nan")
 
@@ -131,12 +148,15 @@ class Retargeter:
             q = chest.T @ g[J[f"{s}_shoulder"]] @ self._cal[f"{side}_shoulder"]
             pitch, roll = _decompose_yxz(q)
             w = min(1.0, math.cos(roll) / 0.25)       # near the singularity the pitch is noise
-            pitch = self._prev_pitch[side] + w * _wrap(pitch - self._prev_pitch[side])
-            self._prev_pitch[side] = pitch
+            pitch = _wrap(self._prev_pitch[side] + w * _wrap(pitch - self._prev_pitch[side]))
             upper = chest @ rot_y(pitch) @ rot_x(roll)
             d = upper.T @ g[J[f"{s}_elbow"]] @ self._cal[f"{side}_elbow"] @ DOWN
-            out[f"{side}_sho_pitch"], out[f"{side}_sho_roll"] = pitch, roll
-            out[f"{side}_el"] = math.atan2(-d[0], -d[2])
+            elbow = math.atan2(-d[0], -d[2])
+            u_h = q @ DOWN                                                   # chest frame
+            f_h = chest.T @ g[J[f"{s}_elbow"]] @ self._cal[f"{side}_elbow"] @ DOWN
+            pitch, roll, elbow = self._fit_arm(side, np.array([pitch, roll, elbow]), u_h, f_h)
+            self._prev_pitch[side] = pitch
+            out[f"{side}_sho_pitch"], out[f"{side}_sho_roll"], out[f"{side}_el"] = pitch, roll, elbow
         q = chest.T @ g[J["head"]]
         out["head_pan"] = math.atan2(q[1, 0], q[0, 0])
         out["head_tilt"] = math.asin(max(-1.0, min(1.0, -q[2, 0])))
@@ -145,6 +165,34 @@ class Retargeter:
         else:
             out.update(self._legs_stable(pos, g, out))
         return out
+
+    def _fit_arm(self, side: str, x: np.ndarray, u_h: np.ndarray, f_h: np.ndarray, iters: int = 6) -> tuple:
+        """Refine (pitch, roll, elbow) so the robot's upper arm and forearm directions best match
+        the human's (least squares), within the joint limits (projected Gauss-Newton)."""
+        names = (f"{side}_sho_pitch", f"{side}_sho_roll", f"{side}_el")
+        lim = np.array([self._limits(n) for n in names])
+        x = np.clip(x, lim[:, 0], lim[:, 1])
+        target = np.concatenate([u_h, f_h])
+
+        def dirs(v):
+            a, b, t = v
+            ca, sa, cb, sb, ct, st = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(t), math.sin(t)
+            u = np.array([-sa * cb, sb, -ca * cb])
+            # Ry(a) Rx(b) (-sin t, 0, -cos t)
+            v1 = np.array([-st, ct * sb, -ct * cb])
+            f = np.array([ca * v1[0] + sa * v1[2], v1[1], -sa * v1[0] + ca * v1[2]])
+            return np.concatenate([u, f])
+
+        for _ in range(iters):
+            r = dirs(x) - target
+            jac = np.empty((6, 3))
+            for k in range(3):
+                e = np.zeros(3)
+                e[k] = 1e-5
+                jac[:, k] = (dirs(x + e) - dirs(x - e)) / 2e-5
+            step = np.linalg.solve(jac.T @ jac + 1e-3 * np.eye(3), -jac.T @ r)
+            x = np.clip(x + step, lim[:, 0], lim[:, 1])
+        return float(x[0]), float(x[1]), float(x[2])
 
     def _legs_full(self, g: np.ndarray, pelvis: np.ndarray) -> dict[str, float]:
         out = {}
@@ -159,6 +207,8 @@ class Retargeter:
             knee = math.atan2(-d[0], -d[2])
             shank = thigh @ rot_y(knee)
             ap, ar = _decompose_yxz(shank.T @ g[J[f"{s}_ankle"]])
+            # legs never adduct past straight down, so they cannot cross
+            roll = max(roll, 0.0) if side == "l" else min(roll, 0.0)
             out.update({f"{side}_hip_yaw": yaw, f"{side}_hip_roll": roll, f"{side}_hip_pitch": pitch,
                         f"{side}_knee": knee, f"{side}_ank_pitch": ap, f"{side}_ank_roll": ar})
         return out
@@ -205,7 +255,12 @@ class Retargeter:
             legs = self.stance_angles(BASE_KNEE_RAD, 0.0, 0.0, 0.0, 0.0)
             self.last_com_margin_m = self.com_margin_m({**arms, **legs}, knee=BASE_KNEE_RAD)
             return legs
-        knee, dx, dy, lean, roll = self._stance_params(pos, g)
+        want = np.array(self._stance_params(pos, g))
+        if self._stance is None:
+            self._stance = np.array([BASE_KNEE_RAD, 0.0, 0.0, 0.0, 0.0])
+        self._stance, self._stance_v = _bounded_follow(self._stance, self._stance_v, want,
+                                                       STANCE_SPEED, STANCE_ACCEL, 1.0 / self.control_rate_hz)
+        knee, dx, dy, lean, roll = map(float, self._stance)
         arms = {k: float(np.clip(v, *self._limits(k))) for k, v in arms.items()}
 
         def margin(k: float) -> tuple[float, dict]:

@@ -123,6 +123,7 @@ def play(dance: str | Path | Motion, *, profile="op3", mode: str = "stable", vid
         "self_collisions": m.self_collisions,
         "self_collisions_per_min": m.self_collisions / minutes,
         "collision_pairs": {" / ".join(k): v for k, v in m.collision_pairs.items()},
+        "max_tilt_deg": m.max_tilt_deg,
         "tracking_rms_deg": m.tracking_rms_deg,
         "limit_violations": m.limit_violations,
         "velocity_violations": m.velocity_violations,

@@ -43,6 +43,7 @@ class SimMetrics:
     collision_pairs: dict = field(default_factory=dict)
     limit_violations: int = 0
     velocity_violations: int = 0
+    max_tilt_deg: float = 0.0
     tracking_sq_sum: float = 0.0
     tracking_n: int = 0
 
@@ -318,6 +319,7 @@ class Simulator:
         if self.fixed_base:
             return
         pos, tilt = self.torso_pose()
+        self.metrics.max_tilt_deg = max(self.metrics.max_tilt_deg, tilt)
         fallen = tilt > FALL_TILT_DEG or pos[2] < FALL_HEIGHT_FRACTION * self.stand_height
         if fallen and not self._fallen:
             self.metrics.falls += 1

@@ -45,6 +45,7 @@ class VirtualServo:
     def __init__(self, dxl_id: int, table: ModelTable | str, *, position_ticks: int | None = None):
         self.model = model(table) if isinstance(table, str) else table
         self.mem = bytearray(self.model.table_size)
+        self._id_reg = self.model[Reg.ID]
         self._factory_defaults()
         self.set(Reg.ID, dxl_id)
         if position_ticks is not None:
@@ -60,7 +61,7 @@ class VirtualServo:
 
     @property
     def id(self) -> int:
-        return self.get(Reg.ID)
+        return self.mem[self._id_reg.address]      # ID is one byte on every model
 
     @property
     def protocol(self) -> float:
@@ -242,8 +243,9 @@ class VirtualBus:
         return self.parser.stats.bad_packets
 
     def servo(self, dxl_id: int) -> VirtualServo | None:
+        """The online servo answering to ``dxl_id`` (None when there is none)."""
         for s in self.servos:
-            if s.online and s.id == dxl_id:
+            if s.online and s.mem[s._id_reg.address] == dxl_id:
                 return s
         return None
 

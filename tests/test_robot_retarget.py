@@ -72,7 +72,7 @@ def test_stable_mode_keeps_feet_planted_and_com_inside():
         rot = R.axis_angle_to_matrix(rng.normal(0, 0.5, (24, 3)))
         ang = rt.human_angles(rot)
         assert rt.last_com_margin_m >= rt.margin_m - 1e-6 or rt.last_balance_scale == 0.0
-        knee, dx, dy, lean, roll = rt._stance_params(*rt._segments(rot))
+        knee, dx, dy, lean, roll = rt._stance                       # the filtered stance in use
         k = rt.last_balance_scale
         drop = 0.22 * (1 - math.cos(knee / 2))
         f = kin.forward(ang, np.array([k * dx, k * dy, -drop]), rot_y(k * lean) @ rot_x(k * roll))
