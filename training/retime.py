@@ -70,8 +70,8 @@ def _nearest_distance(times_s: np.ndarray, reference_s: np.ndarray) -> np.ndarra
 
 def fit_warp(accents_s: np.ndarray, beats_s: np.ndarray, *, start_s: float, end_s: float,
              fps: float = 25.0, max_shift_s: float = 0.75, max_rate_dev: float = 0.1,
-             match_sigma_s: float = 0.04, change_penalty: float = 1e-3, smooth_s: float = 0.12
-             ) -> TimeWarp:
+             match_sigma_s: float = 0.04, change_penalty: float = 0.03, shift_penalty: float = 1e-3,
+             smooth_s: float = 0.25) -> TimeWarp:
     """The smooth monotone warp over raw times ``[start_s, end_s]`` that moves accents onto beats.
 
     Dynamic programming (Viterbi) over the shift ``delta(t) = tau(t) - t`` on the raw frame grid:
@@ -79,7 +79,9 @@ def fit_warp(accents_s: np.ndarray, beats_s: np.ndarray, *, start_s: float, end_
     ``+-max_shift_s``, and moves by at most one step per frame, so the rate ``1 + d delta / dt``
     stays within ``1 +- max_rate_dev``. Each accent ``a`` earns
     ``exp(-d^2 / (2 match_sigma_s^2))`` with ``d`` the distance of ``a + delta(a)`` to the nearest
-    beat; each step change costs ``change_penalty`` (prefers rate 1). The best path's slope is then
+    beat; each step change costs ``change_penalty`` (prefers rate 1) and each frame
+    ``shift_penalty * |delta|`` (per second of shift: among equal fits, the one nearest the raw
+    timing). The best path's slope is then
     smoothed by a Gaussian of ``smooth_s`` seconds (a convex average: the bounds still hold).
 
     Parameters
@@ -111,6 +113,7 @@ def fit_warp(accents_s: np.ndarray, beats_s: np.ndarray, *, start_s: float, end_
     for f, t in zip(frame_of, a):
         d = _nearest_distance(t + shifts, b)
         reward[f] += np.exp(-0.5 * (d / match_sigma_s) ** 2)
+    reward -= shift_penalty * np.abs(shifts)[None, :]
     score = reward[0].copy()
     back = np.zeros((n, shifts.size), dtype=np.int8)
     neg = -np.inf
