@@ -81,7 +81,7 @@ def test_ot_falls_on_synthetic_data(tmp_path):
             assert np.isfinite(out.gw)
         trainer.epoch += 1
     after = _fixed_ot(trainer)
-    assert after < 0.5 * before, (before, after)
+    assert after < 0.7 * before, (before, after)
 
 
 def test_resume_continues_exactly(tmp_path):

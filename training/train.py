@@ -244,14 +244,26 @@ def seed_pose_bank(data: WindowData, per_style: int = 32, seed: int = 0) -> dict
 
 
 class MusicEmbedding(nn.Module):
-    """The learned music embedding f of eq. (9): a window's music ``(B, K, 10, dim)`` -> ``(B, embed_dim)``."""
+    """The learned music embedding f of eq. (9): a window's music ``(B, K, 10, dim)`` -> the unit sphere.
+
+    f ascends GW, so it must be constrained (as a WGAN critic is): unconstrained, it inflated GW by
+    sending a few windows far away while collapsing the rest (a heavy-tailed distance matrix the
+    generator cannot mirror; seen in the first run). On the unit sphere of ``R^d`` the L1
+    distances lie in ``[0, 2 sqrt(d)]``; :meth:`distances` divides them by ``2 sqrt(d / pi)``, the
+    mean L1 distance of random unit vectors, so they are O(1) and bounded by ``sqrt(pi)``.
+    """
 
     def __init__(self, numel: int, embed_dim: int) -> None:
         super().__init__()
+        self.embed_dim = embed_dim
         self.net = nn.Sequential(nn.Linear(numel, 128), nn.ReLU(), nn.Linear(128, embed_dim))
 
     def forward(self, music: torch.Tensor) -> torch.Tensor:
-        return self.net(music.flatten(1))
+        return nn.functional.normalize(self.net(music.flatten(1)), dim=-1)
+
+    def distances(self, emb_a: torch.Tensor, emb_b: torch.Tensor) -> torch.Tensor:
+        """Eq. (9) on the sphere, scaled to O(1): ``||f(y) - f(y')||_1 / (2 sqrt(d / pi))``."""
+        return L.music_cost_matrix(emb_a, emb_b) / (2.0 * (self.embed_dim / np.pi) ** 0.5)
 
 
 # ============================================================================ distributed helpers
@@ -419,8 +431,10 @@ class Trainer:
             with torch.set_grad_enabled(update_f):
                 emb = f(self._normalised_music(gen_b))
             e_g, e_h = self._halves(_gather(emb))
-            gw = L.gw_loss(c_gh, L.music_cost_matrix(e_g, e_h), eps=cfg.eps_gw, n_outer=cfg.gw_projections,
-                           n_iter=cfg.sinkhorn_iters)
+            d = self.critics["f"].distances(e_g, e_h)
+            # C / mean(C) (scale-free in the dances) against the bounded music distances
+            gw = L.gw_loss(c_gh / c_gh.mean().clamp_min(1e-12), d, eps=cfg.eps_gw, n_outer=cfg.gw_projections,
+                           n_iter=cfg.sinkhorn_iters, normalize=False)
             out.gw = float(gw.detach())
             total = total + cfg.gw_weight * gw if not update_f else -gw
         out.loss = float(total.detach())
