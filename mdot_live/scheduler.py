@@ -11,28 +11,29 @@ timed. Playback is a monotonic, smooth map from stream time to phase:
   beat re-times the motion without a jump;
 - the phase never runs past the last key pose that exists: as the content runs out the rate
   decays towards zero (the dancer slows down rather than jumps when a beat is late);
-- poses between key poses follow a Catmull-Rom curve built from slerps
-  (:func:`mdot_live.rotations.slerp`, Barry-Goldman's pyramid): it passes through every key pose
-  and its velocity is continuous, so the speed curve has no kinks between key poses that would
-  read as spurious dance beats; the root translation uses the same pyramid with linear blends;
+- poses between adjacent key poses are spherical interpolations of the joint rotations
+  (:func:`mdot_live.rotations.slerp`) and linear interpolations of the root translation, as in
+  offline generation (:func:`mdot_live.generator.retime_beats`), so live and offline dances have
+  the same shape between key poses;
 - when beats stop (none for ``idle_after_beats`` predicted intervals) the dance is blended into
   an idle stance over ``fade_out_s``; when a beat arrives again the dance fades back in over
   ``fade_in_s`` (at most one beat), restarting the phase on the new beat if fully idle.
 
 Beat lock (on by default): for each coming beat (centre phase ``c``) the scheduler looks for a
-kinematic accent, a strict local minimum of the mean joint speed over the key poses (forward
-kinematics, central differences, refined by a parabola), within half a beat of ``c`` among the
-key poses that exist, are not yet played and can be reached in time at under twice the tempo.
-The phase goal for that beat becomes the accent's phase, so the slowest instant of the motion (a
-dance beat in the paper's sense, section 5.6) lands on the music beat. When no reachable accent
-is known the previous beat's offset is kept (dancers accent consistently). Causality limits it:
-an accent later than the beat can only be aimed at when the tracker announces the beat early
-enough for the poses to exist beforehand.
+kinematic accent, the midpoint of the key interval with the lowest mean joint speed (forward
+kinematics of the key poses) that is a strict local minimum among its neighbours, refined by a
+parabola, within ``lock_window_beats`` of ``c`` among the key poses that exist, are not yet played
+(all of the window's key poses have arrived). The phase goal for that beat becomes the
+accent's phase, so the slowest instant of the motion (a dance beat in the paper's sense, section
+5.6) lands on the music beat. When no reachable accent is known the previous beat's offset is
+kept (dancers accent consistently). Causality limits it: an accent later than the beat can only be
+aimed at when the tracker announces the beat early enough for the poses to exist beforehand.
 """
 
 from __future__ import annotations
 
 import threading
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +126,11 @@ class Scheduler:
         Predicted intervals without a new beat after which the dance fades to idle.
     fade_out_s, fade_in_s : float
         Blend durations into and out of the idle stance (fade in is capped at one beat).
+    lock_window_beats : float
+        How far (in beats) from a beat the beat lock looks for its accent.
+    lock_memory_beats : int
+        The accent offset aimed at is the median over this many recent beats (robust to a beat
+        whose slowest instant is an outlier).
     rate_smoothing_s : float
         Time constant of the phase-rate smoothing (larger: softer re-timing).
     content_margin_s : float
@@ -135,15 +141,17 @@ class Scheduler:
         The idle stance (e.g. the generator's start pose); arms down from the rest pose if omitted.
     """
 
-    GOAL_HORIZON_BEATS = 0.15  # a beat goal closer than this is treated as reached
+    GOAL_HORIZON_BEATS = 0.5  # goals are at least half a beat ahead: corrections spread over it
 
-    def __init__(self, *, beat_lock: bool = True, idle_after_beats: float = 1.5, fade_out_s: float = 0.75,
-                 fade_in_s: float = 0.5, rate_smoothing_s: float = 0.08, content_margin_s: float = 0.03,
+    def __init__(self, *, beat_lock: bool = True, idle_after_beats: float = 1.25, fade_out_s: float = 0.6,
+                 fade_in_s: float = 0.5, lock_window_beats: float = 0.25,
+                 lock_memory_beats: int = 8, rate_smoothing_s: float = 0.08, content_margin_s: float = 0.03,
                  idle_root_translation=(0.0, 0.0, 0.0), idle_rotations: np.ndarray | None = None) -> None:
         self.beat_lock = beat_lock
         self.idle_after_beats = idle_after_beats
         self.fade_out_s = fade_out_s
         self.fade_in_s = fade_in_s
+        self.lock_window_beats = lock_window_beats
         self.rate_smoothing_s = rate_smoothing_s
         self.content_margin_s = content_margin_s
         self._lock = threading.Lock()
@@ -159,10 +167,12 @@ class Scheduler:
         self._grid_segment = 0
         self.interval_s = 0.5
         self._offset = 0.0
+        self._recent_offsets: deque = deque(maxlen=lock_memory_beats)
         # Current goal: phase `goal_phase` at stream time `goal_time_s` (grid beat `_goal_n`).
         self.goal_time_s: float | None = None
         self.goal_phase = 0.0
-        self._goal_n = 0
+        self._planned_rate = 0.0
+        self._replan = False
         self.goals: list[tuple[float, float]] = []  # every goal set: (time_s, phase)
         # Playback state.
         self.phase = 0.0
@@ -228,7 +238,15 @@ class Scheduler:
             self._grid_segment = j
             self.interval_s = float(interval_s)
             now = self._t_prev if now_s is None else float(now_s)
-            self._set_goal(now if now is not None else float(beat_time_s) - interval_s)
+            if now is None:
+                now = float(beat_time_s) - interval_s
+            if self.beat_lock:
+                accent = self._find_accent(j, lead_beats=(beat_time_s - now) / interval_s)
+                if accent is not None:  # the dancer's habit: the median of the recent beats
+                    self._recent_offsets.append(accent - j)
+                    self._offset = float(np.median(self._recent_offsets))
+            self._set_goal(now)
+            self._replan = True
             return j
 
     def beat_phase(self, segment: int) -> float:
@@ -237,57 +255,49 @@ class Scheduler:
             return float(segment + (self._offset if self.beat_lock else 0.0))
 
     def _speeds(self) -> np.ndarray:
-        """Mean joint speed (metres per beat of phase) at each key pose; inf where not computable."""
+        """Mean joint speed (metres per beat of phase) over each key interval ``[m, m + 1]``; inf
+        where the two key poses are not adjacent."""
         ph = self._kf_phase
-        speed = np.full(len(ph), np.inf)
-        if len(ph) >= 3:
-            d_phase = 1.0 / POSES_PER_BEAT
-            ok = np.isclose(ph[2:] - ph[:-2], 2 * d_phase)  # both neighbours adjacent
-            sp = np.linalg.norm(self._kf_pos[2:] - self._kf_pos[:-2], axis=-1).mean(axis=-1) / (2 * d_phase)
-            speed[1:-1] = np.where(ok, sp, np.inf)
-        return speed
+        if len(ph) < 2:
+            return np.zeros(0)
+        d_phase = 1.0 / POSES_PER_BEAT
+        sp = np.linalg.norm(self._kf_pos[1:] - self._kf_pos[:-1], axis=-1).mean(axis=-1) / d_phase
+        return np.where(np.isclose(np.diff(ph), d_phase), sp, np.inf)
 
     def _set_goal(self, now_s: float) -> None:
         """Aim at the first grid beat at least GOAL_HORIZON_BEATS ahead of ``now_s`` (lock held)."""
         d = self.interval_s
         n = max(0, int(np.ceil((now_s + self.GOAL_HORIZON_BEATS * d - self._grid_time_s) / d)))
         centre = self._grid_segment + n
-        goal_t = self._grid_time_s + n * d
-        if self.beat_lock:
-            accent = self._find_accent(centre, goal_t, now_s)
-            if accent is not None:
-                self._offset = accent - centre
-            phase = centre + self._offset
-        else:
-            phase = float(centre)
-        self._goal_n = n
-        self.goal_time_s, self.goal_phase = goal_t, phase
-        self.goals.append((goal_t, phase))
+        self.goal_time_s = self._grid_time_s + n * d
+        self.goal_phase = centre + (self._offset if self.beat_lock else 0.0)
+        self.goals.append((self.goal_time_s, self.goal_phase))
 
-    def _find_accent(self, centre: int, goal_t: float, now_s: float) -> float | None:
-        """Phase of the slowest strict local speed minimum within half a beat of ``centre`` that
-        playback can still reach by ``goal_t``; None when there is none (lock held)."""
-        ph, speed = self._kf_phase, self._kf_speed
-        lead_beats = max(goal_t - now_s, 0.0) / self.interval_s
-        # Sustainable: with the poses of beat c arriving `lead_beats` before it, an accent later
-        # than c + lead_beats - 0.1 would leave playback waiting for poses every beat.
-        hi = centre + lead_beats - 1.5 / POSES_PER_BEAT
-        lo = -np.inf
-        if not self._needs_anchor:
-            lo = self.phase + 0.05  # not yet played
-            hi = min(hi, self.phase + 2.0 * lead_beats)  # reachable at under twice the tempo
-        inner = np.zeros(len(ph), dtype=bool)
-        if len(ph) >= 3:
-            inner[1:-1] = ((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])
-                           & np.isfinite(speed[:-2]) & np.isfinite(speed[2:]))
-        cand = np.flatnonzero(inner & (ph >= centre - 0.5) & (ph < centre + 0.5) & (ph >= lo) & (ph <= hi))
+    def _find_accent(self, centre: int, *, lead_beats: float) -> float | None:
+        """Phase of the slowest key interval (a strict local minimum of the speed) within
+        ``lock_window_beats`` of ``centre`` and sustainable at the announcement lead
+        ``lead_beats``; None when there is none or the window's poses have not all arrived
+        (lock held)."""
+        speed = self._kf_speed
+        w = self.lock_window_beats
+        if len(speed) < 3 or self._kf_phase[-1] < centre + w + 1.0 / POSES_PER_BEAT:
+            return None
+        mid = 0.5 * (self._kf_phase[1:] + self._kf_phase[:-1])
+        # With the poses of each beat arriving `lead_beats` before it, an accent later than
+        # c + lead_beats - 0.15 would leave playback waiting for poses every beat.
+        hi = centre + max(lead_beats, 0.0) - 1.5 / POSES_PER_BEAT
+        inner = np.zeros(len(speed), dtype=bool)
+        # A minimum may be shared by two equal intervals (symmetric motion): ties on the right.
+        inner[1:-1] = ((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])
+                       & np.isfinite(speed[:-2]) & np.isfinite(speed[2:]))
+        cand = np.flatnonzero(inner & (mid >= centre - w) & (mid <= min(centre + w, hi)))
         if cand.size == 0:
             return None
         m = cand[np.argmin(speed[cand])]
         s0, s1, s2 = speed[m - 1], speed[m], speed[m + 1]
         curv = s0 - 2 * s1 + s2
         shift = 0.5 * (s0 - s2) / curv if curv > 1e-12 else 0.0  # vertex of the parabola
-        return float(ph[m] + np.clip(shift, -0.5, 0.5) / POSES_PER_BEAT)
+        return float(mid[m] + np.clip(shift, -0.5, 0.5) / POSES_PER_BEAT)
 
     # ------------------------------------------------------------------ output (control thread)
 
@@ -311,16 +321,22 @@ class Scheduler:
             self._set_goal(t)
             self.phase = max(self._kf_phase[0], min(self.goal_phase - (self.goal_time_s - t) / d,
                                                     self._kf_phase[-1]))
-            self.rate = 1.0 / d
+            self.rate = self._planned_rate = 1.0 / d
+            self._replan = True
         if has_content and not self._needs_anchor:
             # The rate chosen at the previous tick covers the time since; then choose the next one.
             self.phase = min(self.phase + self.rate * dt, self._kf_phase[-1])
-            if t >= self.goal_time_s - self.GOAL_HORIZON_BEATS * d:
-                self._set_goal(t)  # this beat is (about) reached: aim at the next one
-            target = (self.goal_phase - self.phase) / max(self.goal_time_s - t, 1e-3)
-            target = min(max(target, 0.25 / d), 3.0 / d)
+            if t >= self.goal_time_s:
+                self._set_goal(t)  # this beat is reached: aim at the next one
+                self._replan = True
+            if self._replan:
+                # Plan once per beat or announcement, not per tick: a constant rate in between
+                # keeps the speed curve free of wobbles that would read as extra dance beats.
+                plan = (self.goal_phase - self.phase) / max(self.goal_time_s - t, 1e-3)
+                self._planned_rate = min(max(plan, 0.25 / d), 3.0 / d)
+                self._replan = False
             alpha = 1.0 - np.exp(-dt / self.rate_smoothing_s) if dt > 0 else 0.0
-            self.rate += (target - self.rate) * alpha
+            self.rate += (self._planned_rate - self.rate) * alpha
             room = self._kf_phase[-1] - self.phase
             self.rate = max(0.0, min(self.rate, room / self.content_margin_s))
         if dancing:
@@ -332,29 +348,15 @@ class Scheduler:
                 self._needs_anchor = True
 
     def _dance_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Catmull-Rom (uniform knots) through the key poses at the current phase, by slerps."""
+        """Slerp (rotations) and linear interpolation (translation) between the key poses around
+        the current phase."""
         ph = self._kf_phase
-        last = len(ph) - 1
-        m = int(np.clip(np.searchsorted(ph, self.phase, side="right") - 1, 0, last))
-        if m == last:
+        m = int(np.clip(np.searchsorted(ph, self.phase, side="right") - 1, 0, len(ph) - 1))
+        if m == len(ph) - 1:
             return self._kf_quat[m], self._kf_trans[m]
         u = float((self.phase - ph[m]) / (ph[m + 1] - ph[m]))
-        i = [max(m - 1, 0), m, m + 1, min(m + 2, last)]
-        q = [self._kf_quat[k] for k in i]
-        x = [self._kf_trans[k] for k in i]
-
-        def sl(a, b, w):
-            return R.slerp(a, b, np.full(NUM_JOINTS, w))
-
-        def li(a, b, w):
-            return (1.0 - w) * a + w * b
-
-        # Barry-Goldman pyramid with knots -1, 0, 1, 2 and u in [0, 1].
-        q01, q12, q23 = sl(q[0], q[1], u + 1.0), sl(q[1], q[2], u), sl(q[2], q[3], u - 1.0)
-        q012, q123 = sl(q01, q12, (u + 1.0) / 2.0), sl(q12, q23, u / 2.0)
-        x01, x12, x23 = li(x[0], x[1], u + 1.0), li(x[1], x[2], u), li(x[2], x[3], u - 1.0)
-        x012, x123 = li(x01, x12, (u + 1.0) / 2.0), li(x12, x23, u / 2.0)
-        return sl(q012, q123, u), li(x012, x123, u)
+        q = R.slerp(self._kf_quat[m], self._kf_quat[m + 1], np.full(NUM_JOINTS, u))
+        return q, (1.0 - u) * self._kf_trans[m] + u * self._kf_trans[m + 1]
 
     def _pose(self, t: float) -> ScheduledPose:
         w = _smoothstep(self.weight)

@@ -100,8 +100,8 @@ def test_beats_stopping_settle_to_idle_and_resume_within_two_beats():
     t = np.array([p.time_s for p in poses])
     w = np.array([p.dance_weight for p in poses])
     assert w[np.searchsorted(t, 4.0)] == 1.0
-    k_idle = np.searchsorted(t, 4.5 + 1.5 * period + 0.75 + 0.05)
-    assert w[k_idle] == 0.0  # faded out after 1.5 missed beats and the fade
+    k_idle = np.searchsorted(t, 4.5 + 1.25 * period + 0.6 + 0.05)
+    assert w[k_idle] == 0.0  # faded out 1.25 beats after the last beat, then the fade
     rot, _ = idle_pose(t[k_idle], poses[k_idle].root_translation)
     np.testing.assert_allclose(poses[k_idle].rotations, rot, atol=1e-5)
     assert w[np.searchsorted(t, 9.0 + 2 * period)] == 1.0  # dancing again within two beats
@@ -113,7 +113,7 @@ def test_beat_lock_moves_the_accent_onto_the_beat():
     beats = 1.0 + period * np.arange(30)
     scores = {}
     for lock in (False, True):
-        _, poses = play(beats, np.full(30, period), duration_s=15.0, accent=-0.3, beat_lock=lock)
+        _, poses = play(beats, np.full(30, period), duration_s=15.0, accent=-0.2, beat_lock=lock)
         db = dance_beats(joint_positions(as_motion(poses)))
         db = db[(db > 3.0) & (db < 14.0)]
         scores[lock] = beat_matching(db, beats).ratio - beat_matching_chance(db, beats).ratio
