@@ -100,7 +100,8 @@ def test_rerun_skips_unchanged_and_redoes_changed(small_dataset, tmp_path):
 
 
 def test_raw_timing_keeps_the_files_frames(small_dataset, tmp_path):
-    prepare_dataset(small_dataset, tmp_path / "raw", timing="raw", progress=False)
+    report = prepare_dataset(small_dataset, tmp_path / "raw", timing="raw", progress=False, jobs=2)
+    assert report["total"]["prepared_now"] == 2 and len(report["total"]["problems"]) == 1  # worker processes
     seqs = {s.name: s for s in load_prepared(tmp_path / "raw")}
     w1 = seqs["DANCE_W_1"]
     assert not w1.retimed and w1.num_frames == 200
