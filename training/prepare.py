@@ -75,7 +75,10 @@ class PreparedSequence:
 
 def _code_fingerprint() -> str:
     h = hashlib.sha1(PREP_VERSION.encode())
-    for mod in (dataset, ik, retime):
+    from mdot_live import features
+    from training import metrics
+
+    for mod in (dataset, ik, retime, features, metrics):  # every module whose code shapes the output
         h.update(inspect.getsource(mod).encode())
     h.update(inspect.getsource(prepare_sequence).encode())
     h.update(np.asarray(CANONICAL_BONE_LENGTHS_M, dtype=np.float64).tobytes())
