@@ -179,10 +179,21 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     split.write_text("test: [DANCE_W_2, DANCE_C_2, DANCE_R_2]\n")
     clf = SC.save_style_classifier(tmp_path / "clf.pt", tiny_classifier)
     ck = tiny_checkpoint(tmp_path / "tiny.pt")
+    import librosa
+    import soundfile as sf
+
+    songs = tmp_path / "songs"
+    songs.mkdir()
+    sr = 22050
+    for k, bpm in enumerate((100, 126)):
+        clicks = librosa.clicks(times=np.arange(0.5, 12.0, 60 / bpm), sr=sr, length=12 * sr)
+        sf.write(songs / f"song{k}.wav", clicks.astype(np.float32), sr)
+    (songs / "notes.txt").write_text("not audio")
     out = tmp_path / "reports" / "tiny"
     rc = main(["eval", "--data", str(tmp_path / "no_dataset_here"), "--out", str(out), "--cache", str(tmp_path / "cache"),
                "--raw-cache", str(tmp_path / "raw"), "--split", str(split), "--classifier", str(clf),
-               "--checkpoint", str(ck), "--no-shipped", "--controls", "--seeds", "2", "--trials", "4", "--fid-trials", "3"])
+               "--checkpoint", str(ck), "--no-shipped", "--controls", "--seeds", "2", "--trials", "4", "--fid-trials", "3", "--fid-clips", "8",
+               "--music", str(songs)])
     assert rc == 0
     blob = json.loads((out / "results.json").read_text())
     res = blob["results"]
@@ -196,3 +207,8 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     md = (out / "results.md").read_text()
     assert "DANCE_W_2" in md and "Ablation: Remove GW" in md
     assert (out / "strip.png").is_file()
+    new = blob["new_music"]["no_gw (tiny)"]
+    assert new["beat_matching"]["all"] >= 0 and "multimodality" in new
+    assert "control: no_gw (tiny), other song's music" not in blob["new_music"]
+    assert blob["info"]["new_music"] == ["song0", "song1"]
+    assert "New music" in md

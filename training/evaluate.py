@@ -121,8 +121,8 @@ def generate_dances(generate: Callable[..., Motion], styles: Sequence[str], sequ
     """``n_seeds`` dances per sequence from ``generate(music, durations, style, seed) -> Motion``.
 
     Each sequence is danced in its own style; a style of ``styles`` that no sequence has is danced
-    on every sequence (``cross_style``: ``n_seeds`` dances on the first, one on each other), and
-    every style is danced ``n_seeds`` times on every sequence when ``all_styles`` (new music).
+    on every sequence (``cross_style``: ``n_seeds`` dances on the first, one on each other). With
+    ``all_styles`` (new music, no style of its own) song ``i`` is danced in ``styles[i % n]``.
     """
     own = {s.style for s in sequences if s.style is not None}
     jobs = []
@@ -131,7 +131,8 @@ def generate_dances(generate: Callable[..., Motion], styles: Sequence[str], sequ
             jobs.append((seq, seq.style, False, n_seeds))
         for st in styles:
             if all_styles:
-                jobs.append((seq, st, False, n_seeds))
+                if st == styles[i % len(styles)]:
+                    jobs.append((seq, st, False, n_seeds))
             elif st not in own and st != seq.style:
                 # a style with no test song: all seeds on the first song (multimodality), one on the others
                 jobs.append((seq, st, True, n_seeds if i == 0 else 1))
@@ -318,11 +319,11 @@ def _spread_metrics(dances: Sequence[Dance], classifier: StyleClassifier, cfg: E
         res.update({"multimodality": {}, "multimodality_std": {}})
     groups = {s: [d for d in dances if d.style == s] for s in _styles_of(dances)}
     own = [d for d in dances if not d.cross_style]
-    for style, ds in [("all", own), *groups.items()]:
-        div = _diversity_trials([d for d in ds if d.seed == min(x.seed for x in ds)] if ds else [], classifier, cfg, rng)
-        if div:
-            res["diversity"][style], res["diversity_std"][style] = float(np.mean(div)), float(np.std(div))
-        if multimodal and style != "all":
+    div = _diversity_trials([d for d in own if d.seed == 0], classifier, cfg, rng)
+    if div:
+        res["diversity"]["all"], res["diversity_std"]["all"] = float(np.mean(div)), float(np.std(div))
+    for style, ds in groups.items():
+        if multimodal:
             mm = _multimodality_trials(ds, classifier, cfg, rng)
             if mm:
                 res["multimodality"][style] = float(np.mean(mm))
@@ -632,7 +633,7 @@ def _markdown(ev: EvalResult, paper_rows: dict[str, str], header: str) -> str:
                  f"{_fmt(_get(res, 'foot_skating_ratio'), 3)} | {_fmt(_get(res, 'speed_p95_vs_data'), 2)} | "
                  f"{_fmt(_get(res, 'accel_p95_vs_data'), 2)} |")
     if ev.new_music:
-        L += ["", "## New music (songs with no dance; every style generated on every song)", "",
+        L += ["", "## New music (songs with no dance; song i danced in style i mod 4, 5 seeds)", "",
               "| Method | beat matching % / chance | minus chance | Beat Align | Diversity | MM average |",
               "|---|---|---|---|---|---|"]
         for m, res in ev.new_music.items():

@@ -22,6 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", action="append", default=[], metavar="CK[=LABEL]",
                    help="a generator checkpoint to evaluate (repeatable); LABEL names its row")
     p.add_argument("--music", type=Path, default=None, help="a folder of songs with no dance (new music)")
+    p.add_argument("--music-max", type=int, default=None, metavar="N",
+                   help="use at most N songs of --music, evenly spaced in name order")
     p.add_argument("--cache", type=Path, default=None,
                    help="prepared (re-timed) cache of --data (default: the cache `mdot data prepare` uses)")
     p.add_argument("--raw-cache", type=Path, default=None,
@@ -37,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, default=5, help="dances per test song and generator (default 5)")
     p.add_argument("--trials", type=int, default=20, help="diversity / multimodality trials (default 20)")
     p.add_argument("--fid-trials", type=int, default=10, help="FID clip draws (default 10)")
+    p.add_argument("--fid-clips", type=int, default=60, help="clips per style in each FID draw (default 60)")
     p.set_defaults(func=run)
 
 
@@ -78,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     import torch
+    from threadpoolctl import threadpool_limits
 
     from mdot_live.errors import DataError
     from mdot_live.generator import Generator
@@ -126,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         songs = sorted(p for p in Path(args.music).iterdir() if p.suffix.lower() in AUDIO_SUFFIXES)
         if not songs:
             raise DataError(f"{args.music}: no audio files ({', '.join(AUDIO_SUFFIXES)})")
+        if args.music_max is not None and len(songs) > args.music_max:
+            songs = [songs[int(i * len(songs) / args.music_max)] for i in range(args.music_max)]
         configs = {repr(c) for c in feature_configs.values()}
         if len(configs) > 1:
             raise DataError("the checkpoints use different feature configs; evaluate new music one at a time")
@@ -133,9 +139,11 @@ def run(args: argparse.Namespace) -> int:
         new_music = [E.music_sequence(p, fc) for p in songs]
     print(f"  {len(train)} training and {len(sequences)} test sequences with music; "
           f"methods: {', '.join([*ground_truth, *generators])}")
-    cfg = E.EvalConfig(n_seeds=args.seeds, n_trials=args.trials, n_fid_trials=args.fid_trials)
-    ev = E.evaluate(reference=reference, ground_truth=ground_truth, generators=generators,
-                    test_sequences=sequences, classifier=classifier, new_music=new_music, cfg=cfg)
+    cfg = E.EvalConfig(n_seeds=args.seeds, n_trials=args.trials, n_fid_trials=args.fid_trials,
+                       n_fid_clips=args.fid_clips)
+    with threadpool_limits(1):  # one BLAS thread too: small eigendecompositions, shared cores
+        ev = E.evaluate(reference=reference, ground_truth=ground_truth, generators=generators,
+                        test_sequences=sequences, classifier=classifier, new_music=new_music, cfg=cfg)
     ev.info.update({"data": str(args.data), "cache": str(cache), "raw_timing": not args.no_raw,
                     "test_sequences": [s.name for s in sequences], "train_sequences": [s.name for s in train],
                     "checkpoints": {n: str(p or "shipped") for n, (_, p) in zip(generators, specs)},
