@@ -169,7 +169,7 @@ def synth_music(
         if meter == 3 and pos in (1, 2):
             _add(drums, at, vel * snare * 0.55)
         _add(drums, at, hat * 1.3)
-        _add(drums, int(round((b + period / 2) * sr)), hat)
+        _add(drums, int(round((b + period / 2) * sr)), hat * 0.6)
         root = _CHORD_ROOTS_HZ[bar % 4]
         note_n = int(0.9 * period * sr)
         env = np.minimum(1.0, np.arange(note_n) / (0.005 * sr)) * _decay(note_n, sr, 0.35 * period)
