@@ -189,6 +189,7 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
         clicks = librosa.clicks(times=np.arange(0.5, 12.0, 60 / bpm), sr=sr, length=12 * sr)
         sf.write(songs / f"song{k}.wav", clicks.astype(np.float32), sr)
     (songs / "notes.txt").write_text("not audio")
+    (songs / "song0.beats").write_text("".join(f"{t:.3f}\t1\n" for t in np.arange(0.5, 12.0, 0.6)))
     out = tmp_path / "reports" / "tiny"
     rc = main(["eval", "--data", str(tmp_path / "no_dataset_here"), "--out", str(out), "--cache", str(tmp_path / "cache"),
                "--raw-cache", str(tmp_path / "raw"), "--split", str(split), "--classifier", str(clf),
@@ -209,6 +210,33 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     assert (out / "strip.png").is_file()
     new = blob["new_music"]["no_gw (tiny)"]
     assert new["beat_matching"]["all"] >= 0 and "multimodality" in new
+    assert "beat_matching_annotated" in new and "beat_matching_annotated_chance" in new
     assert "control: no_gw (tiny), other song's music" not in blob["new_music"]
     assert blob["info"]["new_music"] == ["song0", "song1"]
     assert "New music" in md
+
+
+def test_beat_annotation_reader(tmp_path):
+    from mdot_live.errors import DataError
+
+    song = tmp_path / "a.flac"
+    assert E.read_beat_annotation(song) is None
+    (tmp_path / "a.beats").write_text("0.50\t1\n1.00\t2\n\n1.50\t3\n")
+    np.testing.assert_allclose(E.read_beat_annotation(song), [0.5, 1.0, 1.5])
+    (tmp_path / "a.beats").write_text("half past one\n")
+    with pytest.raises(DataError, match="a.beats"):
+        E.read_beat_annotation(song)
+
+
+def test_paper_rows_and_swapped_music():
+    assert E.paper_row_for("lstm_l2 (last)") == "Tang et al. (2018) [27]"
+    assert E.paper_row_for("no_gw (last)") == "Ablation: Remove GW"
+    assert E.paper_row_for("wgan (epoch_0010)") == "Ablation: WGAN"
+    assert E.paper_row_for("mdot (last)") == "MDOT-Net (Ours)"
+    assert E.paper_row_for("Ground truth (raw)") == "Ground Truth"
+    assert E.paper_row_for("something else") == ""
+    seqs = make_sequences(1, 8.0, seed=2)[:2]
+    seqs[0].music = np.ones_like(seqs[0].music)
+    swapped = E.swapped_music(seqs)
+    assert swapped[1].music.shape == seqs[1].music.shape and np.all(swapped[1].music == 1)
+    np.testing.assert_array_equal(swapped[0].beats_s, seqs[0].beats_s)

@@ -81,6 +81,7 @@ class EvalSequence:
     durations_s: np.ndarray
     first_beat: int = 0
     motion: Motion | None = None
+    annotated_beats_s: np.ndarray | None = None  # human beat annotation, when the song has one
 
     @property
     def start_s(self) -> float:
@@ -100,6 +101,7 @@ class Dance:
     cross_style: bool = False
     offset_s: float = 0.0  # time of frame 0 on the sequence's music clock
     motion: Motion | None = None  # kept for seed 0 (pose strips)
+    annotated_beats_s: np.ndarray | None = None  # on the dance's clock
 
 
     @property
@@ -144,8 +146,9 @@ def generate_dances(generate: Callable[..., Motion], styles: Sequence[str], sequ
         for seed in range(seeds):
             motion = generate(seq.music, seq.durations_s, style, seed)
             motion = M.resample_motion(motion)
+            ann = None if seq.annotated_beats_s is None else np.asarray(seq.annotated_beats_s, float) - seq.start_s
             out.append(Dance(method, seq.name, style, seed, M.joint_positions(motion), beats, cross, seq.start_s,
-                             motion if seed == 0 else None))
+                             motion if seed == 0 else None, ann))
     return out
 
 
@@ -182,6 +185,15 @@ def _beat_metrics(dances: Sequence[Dance], cfg: EvalConfig) -> dict[str, dict[st
         res["beat_matching_minus_chance"][style] = bm.ratio - ch.ratio
         res["beat_align_score"][style] = ba_sum / ba_n if ba_n else float("nan")
         res["dance_beats"][style] = float(bm.total)
+        ann = [d for d in ds if d.annotated_beats_s is not None and len(d.annotated_beats_s) >= 2]
+        if ann:
+            am, ac = M.BeatMatch(0, 0), M.BeatMatch(0, 0)
+            for d in ann:
+                db = M.dance_beats(d.positions)
+                am = am + M.beat_matching(db, d.annotated_beats_s)
+                ac = ac + M.beat_matching_chance(db, d.annotated_beats_s, n_phases=cfg.chance_phases, seed=cfg.seed)
+            res.setdefault("beat_matching_annotated", {})[style] = am.ratio
+            res.setdefault("beat_matching_annotated_chance", {})[style] = ac.ratio
     return res
 
 
@@ -579,6 +591,18 @@ def _beat_cell(res: dict, style: str) -> str:
 def _markdown(ev: EvalResult, paper_rows: dict[str, str], header: str) -> str:
     R = ev.results
     L = [header, ""]
+    gens = [m for m in R if not m.startswith("Ground truth") and "beat_matching" in R[m]]
+    if gens:
+        L += ["## The figure that matters: beat matching minus chance on music the generator never saw", "",
+              "Percentage points, all styles pooled (test songs: the held-out split; new music: songs with no dance).",
+              "", "| Method | test songs: ours / chance | minus chance | new music: ours / chance | minus chance |",
+              "|---|---|---|---|---|"]
+        for m in gens:
+            nm = ev.new_music.get(m, {})
+            L.append(f"| {m} | {_beat_cell(R[m], 'all')} | {_fmt(_get(R[m], 'beat_matching_minus_chance'), 1, 100)} | "
+                     f"{_beat_cell(nm, 'all') if nm else '–'} | "
+                     f"{_fmt(_get(nm, 'beat_matching_minus_chance'), 1, 100) if nm else '–'} |")
+        L.append("")
     # Table 2
     L += ["## Table 2: FID (style-classifier features)", "",
           "Lower is better. Ours: mean ± std over trials; per-style FID on that style's clips only.", "",
@@ -633,11 +657,17 @@ def _markdown(ev: EvalResult, paper_rows: dict[str, str], header: str) -> str:
                  f"{_fmt(_get(res, 'foot_skating_ratio'), 3)} | {_fmt(_get(res, 'speed_p95_vs_data'), 2)} | "
                  f"{_fmt(_get(res, 'accel_p95_vs_data'), 2)} |")
     if ev.new_music:
-        L += ["", "## New music (songs with no dance; song i danced in style i mod 4, 5 seeds)", "",
-              "| Method | beat matching % / chance | minus chance | Beat Align | Diversity | MM average |",
-              "|---|---|---|---|---|---|"]
+        L += ["", f"## New music ({len(ev.info.get('new_music', [])) or 'songs'} songs with no dance; song i danced "
+              f"in style i mod 4, {ev.info.get('seeds', '')} seeds each)", "",
+              "Beat matching % / chance per style (of the dance), then all styles.", "",
+              "| Method | rumba | cha-cha | tango | waltz | all | minus chance | vs annotated beats / chance | Beat Align | Diversity | MM average |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
         for m, res in ev.new_music.items():
-            L.append(f"| {m} | {_beat_cell(res, 'all')} | {_fmt(_get(res, 'beat_matching_minus_chance'), 1, 100)} | "
+            ann = _get(res, "beat_matching_annotated")
+            ann_cell = (f"{ann * 100:.1f} / {_get(res, 'beat_matching_annotated_chance') * 100:.1f}"
+                        if ann is not None else "–")
+            L.append(f"| {m} | " + " | ".join(_beat_cell(res, st) for st in (*TABLE_STYLES, "all"))
+                     + f" | {_fmt(_get(res, 'beat_matching_minus_chance'), 1, 100)} | {ann_cell} | "
                      f"{_fmt(_get(res, 'beat_align_score'), 3)} | {_fmt(_get(res, 'diversity'), 2)} | "
                      f"{_fmt(_get(res, 'multimodality'), 2)} |")
     return "\n".join(L) + "\n"
@@ -788,7 +818,19 @@ def music_sequence(path: str | Path, feature_config) -> EvalSequence:
     if len(beats) < 3:
         raise DataError(f"{path}: fewer than three beats found; cannot evaluate on it")
     music = beat_features(frames, feature_fps=feature_config.sr / feature_config.hop_length, beat_times_s=beats)
-    return EvalSequence(Path(path).stem, None, beats, music, np.diff(beats), 0, None)
+    return EvalSequence(Path(path).stem, None, beats, music, np.diff(beats), 0, None, read_beat_annotation(path))
+
+
+def read_beat_annotation(audio_path: str | Path) -> np.ndarray | None:
+    """Beat times (s) from ``<song>.beats`` beside the audio (first column per line), if present."""
+    path = Path(audio_path).with_suffix(".beats")
+    if not path.is_file():
+        return None
+    try:
+        times = [float(line.split()[0]) for line in path.read_text().splitlines() if line.strip()]
+    except (ValueError, IndexError) as exc:
+        raise DataError(f"{path}: not a beat annotation (one 'time_s [beat_in_bar]' per line): {exc}") from exc
+    return np.asarray(times, float)
 
 
 def swapped_music(sequences: Sequence[EvalSequence]) -> list[EvalSequence]:
