@@ -25,25 +25,36 @@ def _swing(rng, n: int, rest_dir: np.ndarray, max_deg: float) -> np.ndarray:
     return R.axis_angle_to_matrix(perp * np.radians(rng.uniform(0, max_deg, size=(n, 1))))
 
 
+def _smooth(rng, n: int, *shape: int) -> np.ndarray:
+    """A smooth random signal ``(n, *shape)`` in about [-1, 1] (three harmonics over the clip)."""
+    t = np.linspace(0, 1, n)[:, None]
+    size = int(np.prod(shape)) if shape else 1
+    out = sum(rng.normal(size=size) * np.sin(2 * np.pi * (k + 1) * t + rng.uniform(0, 2 * np.pi, size)) / (k + 1)
+              for k in range(3))
+    return (out / 1.5).reshape(n, *shape)
+
+
 def model_pose(rng, n: int = T, spine_deg: float = 0.0):
-    """Random poses inside the IK's model: hinged knees/elbows, twist-only wrists, swing-only neck."""
+    """A smooth random motion inside the IK's model: hinged knees/elbows, twist-only wrists,
+    swing-only neck (the IK keeps hinge axes continuous in time, as real motion is)."""
     from mdot_live.skeleton import rest_offsets
 
     off = rest_offsets()
     rot = np.broadcast_to(np.eye(3), (n, 24, 3, 3)).copy()
-    yaw = R.axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]) * rng.uniform(-np.pi, np.pi, (n, 1)))
-    rot[:, 0] = yaw @ R.axis_angle_to_matrix(0.25 * rng.normal(size=(n, 3)))  # upright dancers
+    yaw = R.axis_angle_to_matrix(np.array([0.0, 1.0, 0.0]) * np.pi * _smooth(rng, n, 1))
+    rot[:, 0] = yaw @ R.axis_angle_to_matrix(0.25 * _smooth(rng, n, 3))  # upright dancers
     if spine_deg:
-        q = R.axis_angle_to_matrix(np.radians(spine_deg) * rng.normal(size=(n, 3)) / 3)
+        q = R.axis_angle_to_matrix(np.radians(spine_deg) * _smooth(rng, n, 3) / 3)
         for j in ("spine1", "spine2", "spine3"):
             rot[:, J[j]] = q
     for side in ("left", "right"):
-        rot[:, J[f"{side}_hip"]] = R.axis_angle_to_matrix(0.35 * rng.normal(size=(n, 3)))
-        rot[:, J[f"{side}_knee"]] = _hinge(np.radians(rng.uniform(20, 70, n)), [1, 0, 0])
-        rot[:, J[f"{side}_ankle"]] = R.axis_angle_to_matrix(0.3 * rng.normal(size=(n, 3)))
-        rot[:, J[f"{side}_shoulder"]] = R.axis_angle_to_matrix(0.8 * rng.normal(size=(n, 3)))
-        rot[:, J[f"{side}_elbow"]] = _hinge(np.radians(rng.uniform(20, 130, n)), [0, -1 if side == "left" else 1, 0])
-        twist = rng.uniform(-1.0, 1.0, n)
+        rot[:, J[f"{side}_hip"]] = R.axis_angle_to_matrix(0.35 * _smooth(rng, n, 3))
+        rot[:, J[f"{side}_knee"]] = _hinge(np.radians(45 + 25 * np.clip(_smooth(rng, n), -1, 1)), [1, 0, 0])
+        rot[:, J[f"{side}_ankle"]] = R.axis_angle_to_matrix(0.3 * _smooth(rng, n, 3))
+        rot[:, J[f"{side}_shoulder"]] = R.axis_angle_to_matrix(0.8 * _smooth(rng, n, 3))
+        elbow = np.radians(75 + 55 * np.clip(_smooth(rng, n), -1, 1))
+        rot[:, J[f"{side}_elbow"]] = _hinge(elbow, [0, -1 if side == "left" else 1, 0])
+        twist = _smooth(rng, n)
         twist -= np.arctan2(np.sin(twist).mean(), np.cos(twist).mean())  # zero circular mean
         axis = off[J[f"{side}_wrist"]] / np.linalg.norm(off[J[f"{side}_wrist"]])
         rot[:, J[f"{side}_wrist"]] = R.axis_angle_to_matrix(axis[None] * twist[:, None])
@@ -147,3 +158,14 @@ def test_real_sequence_fit(dance_dataset):
     limb = [v for k, v in fit.bone_errors_deg.items() if k.startswith(("left_", "right_"))]
     assert np.mean([v.mean() for v in limb]) < 1.0
     assert fit.mpjpe_cm < 4.0
+
+
+def test_hinge_axes_stay_continuous_on_latin_legs(dance_dataset):
+    """Rumba's straight and hyperextended knees once flipped the hips by half turns (49 jumps of
+    more than 45 deg in one frame over these 700 frames' legs); now a handful remain."""
+    from training.dataset import load_sequence
+
+    fit = ik.fit_points(load_sequence(dance_dataset / "DANCE_R_5").points_cm[:700])
+    step = np.degrees(R.geodesic(fit.rotations[1:].astype(np.float64), fit.rotations[:-1].astype(np.float64)))
+    legs = [J[f"{s}_{j}"] for s in ("left", "right") for j in ("hip", "knee", "ankle")]
+    assert (step[:, legs] > 45).sum() <= 8

@@ -18,11 +18,11 @@ primary one that the bone matches exactly and a secondary one that fixes the twi
   (hip midpoint -> shoulder midpoint) points like the observed one; spine1, spine2, spine3 share
   the pelvis -> chest rotation equally (a third of its axis-angle each); the collars take the
   smallest rotation pointing their bone at the observed shoulders;
-- hips/knees: thigh/shin (primary), knee hinge axis ``thigh x shin`` (secondary), blended with
-  ``foot x thigh`` when the leg is straight or hyperextended;
+- hips/knees: thigh/shin (primary), knee hinge axis ``thigh x shin`` (secondary);
+- shoulders/elbows: upper arm/forearm, elbow hinge axis ``upper x forearm``; for both, the
+  axis's sense is kept continuous in time, and where the joint is nearly straight the axis is
+  interpolated (in the pelvis or chest frame) from the bent frames around it (:func:`_hinge_axes`);
 - ankles: ankle -> toe (primary), foot plane normal ``(toe - ankle) x (heel - ankle)``;
-- shoulders/elbows: upper arm/forearm, elbow hinge axis ``upper x forearm``, taken from the
-  nearest frame in time where the elbow is bent when it is straight;
 - wrists: a twist about the forearm from the hand point (22, or 14 on chain B) relative to its
   sequence mean;
 - neck: the smallest rotation pointing neck -> head at the head markers' midpoint;
@@ -68,7 +68,7 @@ WAIST = 2
 _STRAIGHT_SIN = np.sin(np.radians(15.0))
 """Above this bend (sin of the angle between the segments) a hinge axis is used as it is."""
 _LOOSE_SIN = np.sin(np.radians(5.0))
-"""Below this bend a knee's hinge axis comes from the foot alone (blended in between)."""
+"""Below this bend a hinge axis comes from elsewhere (the foot, other frames; blended in between)."""
 WAIST_HEIGHT_M = 0.154
 """Mean distance of the waist point (2) above the hip midpoint over the dataset; in the rest pose
 the waist lies this far straight above the hip midpoint (pelvis frame)."""
@@ -216,20 +216,61 @@ def _two_vector(obs_p, obs_s, rest_p, rest_s) -> np.ndarray:
 
 
 def _fill_unreliable(axis: np.ndarray, reliable: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Replace unreliable rows of ``axis`` by the nearest reliable row in time (fallback if none)."""
+    """Unit axes where unreliable rows are interpolated in time between the nearest reliable rows
+    (held beyond the first and last); ``fallback`` when no row is reliable."""
     if reliable.all():
-        return axis
+        return _unit(axis)
     if not reliable.any():
         return fallback
     idx = np.flatnonzero(reliable)
     t = np.arange(len(axis))
-    pos = np.clip(np.searchsorted(idx, t), 1, len(idx) - 1) if len(idx) > 1 else np.zeros_like(t)
-    if len(idx) > 1:
-        lo, hi = idx[pos - 1], idx[pos]
-        nearest = np.where(np.abs(t - lo) <= np.abs(hi - t), lo, hi)
-    else:
-        nearest = np.full_like(t, idx[0])
-    return np.where(reliable[:, None], axis, axis[nearest])
+    filled = np.stack([np.interp(t, idx, axis[idx, c]) for c in range(axis.shape[1])], axis=-1)
+    return _unit(np.where(reliable[:, None], axis, filled))
+
+
+def _hinge_axes(bend: np.ndarray, fallback: np.ndarray, *, frame: np.ndarray) -> np.ndarray:
+    """Hinge axes of a knee or elbow from ``bend = unit(a) x unit(b)`` of its two segments.
+
+    Where the joint is bent more than 15 deg the bend axis is used (its sense kept continuous over
+    the frames bent more than 5 deg, :func:`_continuous_sign`); below 5 deg the axis is interpolated in time, in the body ``frame``
+    ``(T, 3, 3)`` (pelvis for legs, chest for arms), from the bent frames around it; in between
+    the two are blended. ``fallback`` serves a joint never bent.
+    """
+    mag = np.linalg.norm(bend, axis=-1)
+    reliable = mag > _STRAIGHT_SIN
+    b = np.einsum("tji,tj->ti", frame, _continuous_sign(bend, mag > _LOOSE_SIN))  # into the body frame
+    filled = _fill_unreliable(_unit(b), reliable, np.einsum("tji,tj->ti", frame, fallback))
+    w = np.clip((mag - _LOOSE_SIN) / (_STRAIGHT_SIN - _LOOSE_SIN), 0.0, 1.0)[:, None]
+    return np.einsum("tij,tj->ti", frame, _unit(w * _unit(b) + (1.0 - w) * filled))
+
+
+def _continuous_sign(axis: np.ndarray, reliable: np.ndarray, max_gap: int = 3) -> np.ndarray:
+    """Flip hinge axes that reverse between reliable frames at most ``max_gap`` frames apart.
+
+    An elbow axis that turns over between two nearby frames is the arm passing through straight
+    into (noisy) hyperextension, not a half-turn of the upper arm; longer gaps are trusted as they
+    are. Runs whose sense disagrees with most of their frames' own axes are turned back.
+    """
+    idx = np.flatnonzero(reliable)
+    if idx.size < 2:
+        return axis
+    flip = np.zeros(len(axis), dtype=bool)
+    run_start = 0
+    out = axis.copy()
+    runs = []
+    for k in range(1, idx.size):
+        a, b = idx[k - 1], idx[k]
+        if b - a > max_gap:
+            runs.append(idx[run_start:k])
+            run_start = k
+            continue
+        flip[b] = flip[a] ^ ((axis[a] * axis[b]).sum() < 0)
+    runs.append(idx[run_start:])
+    for run in runs:
+        if flip[run].mean() > 0.5:  # the run's first frame was the odd one out
+            flip[run] = ~flip[run]
+    out[flip] = -axis[flip]
+    return out
 
 
 def _local(glob: np.ndarray, parent_glob: np.ndarray) -> np.ndarray:
@@ -405,11 +446,7 @@ def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "s
         bend = np.cross(_unit(thigh), _unit(shin))
         along = np.cross(_unit(foot), _unit(thigh))
         along = np.where((np.linalg.norm(along, axis=-1) > 0.2)[:, None], along, np.cross(pelvis_fwd, _unit(thigh)))
-        # Bent knee: its own hinge axis; straight or hyperextended: the foot's; blended in between.
-        w = np.clip((np.linalg.norm(bend, axis=-1) - _LOOSE_SIN) / (_STRAIGHT_SIN - _LOOSE_SIN), 0.0, 1.0)
-        hyper = ((bend * along).sum(-1) < 0) & (np.linalg.norm(bend, axis=-1) < _STRAIGHT_SIN)
-        w = np.where(hyper, 0.0, w)
-        hinge = w[:, None] * _unit(bend) + (1.0 - w[:, None]) * _unit(along)
+        hinge = _hinge_axes(bend, _unit(along), frame=G[:, 0])
         jh, jk, ja, jf = J[f"{side}_hip"], J[f"{side}_knee"], J[f"{side}_ankle"], J[f"{side}_foot"]
         G[:, jh] = _two_vector(thigh, hinge, off[jk], ex)
         G[:, jk] = _two_vector(shin, hinge, off[ja], ex)
@@ -420,9 +457,8 @@ def fit_points(points: np.ndarray, *, units_per_m: float = 100.0, name: str = "s
         sh, el, wr, hand = P(m["shoulder"]), P(m["elbow"]), P(m["wrist"]), P(m["hand"])
         upper, fore = el - sh, wr - el
         rest_hinge = -ey if side == "left" else ey
-        bend = np.cross(_unit(upper), _unit(fore))
-        fallback = np.cross(_unit(upper), chest_fwd)
-        bend = _fill_unreliable(bend, np.linalg.norm(bend, axis=-1) > _STRAIGHT_SIN, fallback)
+        bend = _hinge_axes(np.cross(_unit(upper), _unit(fore)), _unit(np.cross(_unit(upper), chest_fwd)),
+                           frame=G[:, J["spine3"]])
         js, je, jw, jhd = J[f"{side}_shoulder"], J[f"{side}_elbow"], J[f"{side}_wrist"], J[f"{side}_hand"]
         G[:, js] = _two_vector(upper, bend, off[je], rest_hinge)
         G[:, je] = _two_vector(fore, bend, off[jw], rest_hinge)
