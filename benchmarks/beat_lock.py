@@ -9,7 +9,9 @@ paper's beat matching (section 5.6; :mod:`training.metrics`: minima of the mean 
 25 fps within +-2 frames of the music beats) minus its chance level (music beats shifted by
 random fractions of their interval), over the span from the first to the last music beat.
 Music beats: librosa's offline beats of the song (as the evaluation uses); for the demo music,
-its true beats.
+its true beats. Two more live columns feed the live path those music beats instead of the online
+tracker's (announced as early as the tracker would), to separate the tracker's share of the gap
+to offline generation from the scheduler's.
 
 Usage::
 
@@ -23,6 +25,26 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+
+class GivenBeats:
+    """Announces known beats ``lead_s`` before each (the tracker factored out of the comparison)."""
+
+    def __init__(self, beats_s: np.ndarray, lead_s: float, fps: float) -> None:
+        self.beats, self.lead_s, self.fps = np.asarray(beats_s, dtype=np.float64), lead_s, fps
+        self.k = self.n = 0
+        self.tempo_bpm = self.style = self.meter = None
+
+    def push(self, frames: np.ndarray) -> list:
+        from mdot_live.beats import BeatEvent
+
+        self.n += len(frames)
+        now, out = self.n / self.fps, []
+        while self.k < len(self.beats) - 1 and self.beats[self.k] - self.lead_s <= now:
+            b = self.beats
+            out.append(BeatEvent(time_s=b[self.k], emitted_s=now, interval_s=b[self.k + 1] - b[self.k], confidence=1.0))
+            self.k += 1
+        return out
 
 
 class Collect:
@@ -43,7 +65,7 @@ class Collect:
 
 
 def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float, activation: str,
-                rate_hz: float = 50.0):
+                rate_hz: float = 50.0, given_beats: np.ndarray | None = None):
     from mdot_live.audio_in import ArraySource
     from mdot_live.beats import OnlineBeatTracker
     from mdot_live.motion import Motion
@@ -51,7 +73,10 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
 
     sink = Collect()
     fc = gen.feature_config
-    tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)))
+    if given_beats is None:
+        tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)))
+    else:
+        tracker = GivenBeats(given_beats, lead_s, fc.fps)
     perf = Performance(ArraySource(y, sr=sr, fast=True), gen, [sink], tracker=tracker,
                        config=PerformanceConfig(style=style, seed=seed, beat_lock=beat_lock, control_rate_hz=rate_hz,
                                                 lead_s=lead_s))
@@ -120,28 +145,32 @@ def main() -> None:
     sr = gen.feature_config.sr
     print(f"checkpoint {gen.source}; tracker lead {lead_s:.2f} s; beat matching (paper 5.6) minus chance, "
           f"within the music's beat span")
-    print(f"{'song':14s} {'style':8s} {'live lock':>17s} {'live no lock':>17s} {'offline':>17s}")
+    print(f"{'song':14s} {'style':8s} {'live lock':>18s} {'live no lock':>18s} {'given beats, lock':>18s} "
+          f"{'given, no lock':>18s} {'offline':>18s}")
     rows = []
     for name, style, path, y, mbeats in songs(args, sr):
         span = (float(mbeats[0]), float(mbeats[-1]))
         res = {}
-        for key, lock in (("lock", True), ("nolock", False)):
+        for key, lock, given in (("lock", True, None), ("nolock", False, None), ("given", True, mbeats),
+                                 ("given_nolock", False, mbeats)):
             motion, _ = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
-                                    activation=args.tracker)
+                                    activation=args.tracker, given_beats=given)
             res[key] = score(motion, mbeats, span)
         offline, _ = dance_to_audio(path, generator=gen, style=style, seed=args.seed)
         res["offline"] = score(offline, mbeats, span)
         rows.append((name, res))
-        cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in (res["lock"], res["nolock"], res["offline"]))
+        cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in
+                         (res["lock"], res["nolock"], res["given"], res["given_nolock"], res["offline"]))
         print(f"{name:14s} {style:8s} {cells}")
     for group, pick in (("dataset", lambda n: not n.startswith("demo")), ("demo", lambda n: n.startswith("demo"))):
         sel = [r for n, r in rows if pick(n)]
         if not sel:
             continue
-        mean = {k: (np.mean([r[k][0] for r in sel]), np.mean([r[k][1] for r in sel])) for k in ("lock", "nolock", "offline")}
+        mean = {k: (np.mean([r[k][0] for r in sel]), np.mean([r[k][1] for r in sel])) for k in ("lock", "nolock", "given", "given_nolock", "offline")}
         print(f"mean over {len(sel)} {group} songs: "
               + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} (+{v[0] - v[1]:.3f})" for k, v in mean.items())
-              + f"; live(lock) - offline BM {100 * (mean['lock'][0] - mean['offline'][0]):+.1f} points")
+              + f"; live(lock) - offline BM {100 * (mean['lock'][0] - mean['offline'][0]):+.1f} points, "
+              f"given beats (lock) - offline {100 * (mean['given'][0] - mean['offline'][0]):+.1f} points")
 
 
 if __name__ == "__main__":

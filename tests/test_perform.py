@@ -104,3 +104,16 @@ def test_devices_without_portaudio_says_so(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "sounddevice", None)
     assert main(["devices"]) == 1
     assert "PortAudio" in capsys.readouterr().err
+
+
+def test_perform_with_the_shipped_checkpoint_drives_the_simulator(song, tmp_path, capsys):
+    """The real generator and simulator: the product path, deterministic with --fast."""
+    a = tmp_path / "real.npz"
+    args = ["perform", "--input", str(song), "--fast", "--output", "sim", "--record", str(a), "--no-video",
+            "--tracker", "onset", "--quiet", "--style", "cha-cha"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "sim (fast)" in out and "beats danced" in out
+    motion = load_npz(a)
+    assert abs(motion.num_frames / motion.fps - 6.0) <= 1 / 50
+    assert np.isfinite(motion.rotations).all()
