@@ -323,46 +323,61 @@ class DynamixelDriver:
         self.last_goal_rad = goal
         self._tick += 1
         if self._tick % self.state_every == 0:
-            ok = self.read_state()
+            # Protocol 2.0 alternates the state block and the hardware-error byte, so that no tick
+            # carries both reads (at 1 Mbit/s and 100 Hz both would not fit in one tick).
+            part = ("state", "hardware")[(self._tick // self.state_every) % 2]
+            ok = self.read_state(part=part)
             self._read_fail_streak = 0 if ok else self._read_fail_streak + 1
             self._check_faults()
         return goal
 
-    def read_state(self, *, strict: bool = False) -> bool:
-        """Read position, current/load, temperature and hardware errors; True on success."""
+    def read_state(self, *, strict: bool = False, part: str = "all") -> bool:
+        """Read position, current/load, temperature and hardware errors; True on success.
+
+        ``part`` (Protocol 2.0): ``"state"`` (position, current, temperature), ``"hardware"``
+        (hardware error status) or ``"all"``. Protocol 1.0 reads one servo (all of a servo
+        with ``strict``: every servo).
+        """
         if self.profile.protocol == 2.0:
-            return self._read_state_p2()
+            return self._read_state_p2(part)
         ids = range(self.profile.num_servos) if strict else [self._rr % self.profile.num_servos]
         self._rr += 0 if strict else 1
         return all([self._read_one_p1(i) for i in ids])
 
-    def _read_state_p2(self) -> bool:
+    def _read_state_p2(self, part: str = "all") -> bool:
         m = self.profile.servos[0].model
-        ok = False
-        for _ in range(1 + self.retries):
-            res = self._call(self._sync_state.txRxPacket)
-            if res is not None and self._result(res):
-                ok = True
-                break
-            self.counters.retries += 1
         self.counters.reads += 1
-        if not ok:
-            return False
-        now = time.monotonic()
-        cur_a, pos_a, tmp_a = (m[r].address for r in (Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION, Reg.PRESENT_TEMPERATURE))
-        for i, s in enumerate(self.profile.servos):
-            pos = self._sync_state.getData(s.id, pos_a, 4)
-            cur = self._sync_state.getData(s.id, cur_a, 2)
-            self.state.position_rad[i] = s.to_rad(pos - (1 << 32) if pos >= 1 << 31 else pos)
-            self.state.current_or_load[i] = cur - (1 << 16) if cur >= 1 << 15 else cur
-            self.state.temperature_c[i] = self._sync_state.getData(s.id, tmp_a, 1)
-        res = self._call(self._sync_hw.txRxPacket)
-        if res is not None and self._result(res):
+        if part in ("all", "state"):
+            ok = False
+            for _ in range(1 + self.retries):
+                res = self._call(self._sync_state.txRxPacket)
+                if res is not None and self._result(res):
+                    ok = True
+                    break
+                self.counters.retries += 1
+            if not ok:
+                return False
+            cur_a, pos_a, tmp_a = (m[r].address for r in (Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION,
+                                                          Reg.PRESENT_TEMPERATURE))
+            for i, s in enumerate(self.profile.servos):
+                pos = self._sync_state.getData(s.id, pos_a, 4)
+                cur = self._sync_state.getData(s.id, cur_a, 2)
+                self.state.position_rad[i] = s.to_rad(pos - (1 << 32) if pos >= 1 << 31 else pos)
+                self.state.current_or_load[i] = cur - (1 << 16) if cur >= 1 << 15 else cur
+                self.state.temperature_c[i] = self._sync_state.getData(s.id, tmp_a, 1)
+        if part in ("all", "hardware"):
+            ok = False
+            for _ in range(1 + self.retries):
+                res = self._call(self._sync_hw.txRxPacket)
+                if res is not None and self._result(res):
+                    ok = True
+                    break
+                self.counters.retries += 1
+            if not ok:
+                return False
             hw_a = m[Reg.HARDWARE_ERROR_STATUS].address
             for i, s in enumerate(self.profile.servos):
                 self.state.hardware_error[i] = self._sync_hw.getData(s.id, hw_a, 1)
-        else:
-            return False
         return True
 
     def _read_one_p1(self, i: int) -> bool:

@@ -45,16 +45,16 @@ HIP_OFFSET = {"l": np.array([0.0, 0.04, -0.1185]), "r": np.array([0.0, -0.04, -0
 # Stable-mode bounds.
 BASE_KNEE_RAD = math.radians(20.0)
 MAX_EXTRA_KNEE_RAD = math.radians(30.0)
-MAX_SWAY_M = 0.022
+MAX_SWAY_M = 0.010
 MAX_SHIFT_X_M = 0.006
 MAX_LEAN_RAD = math.radians(4.0)
-MAX_ROLL_RAD = math.radians(5.0)
+MAX_ROLL_RAD = math.radians(3.0)
 # How fast the stance (knee, dx, dy, lean, roll) may change: speed per second and acceleration
 # per second squared. Slow enough that the coupled leg joints never meet their velocity limits
 # (which would tilt the feet), and the acceleration bound keeps the inertial shift of the zero
 # moment point (about z_com * a / g) to a centimetre or two, so the feet do not rock.
 STANCE_SPEED = np.array([math.radians(90.0), 0.06, 0.06, math.radians(30.0), math.radians(20.0)])
-STANCE_ACCEL = np.array([math.radians(600.0), 0.4, 0.4, math.radians(200.0), math.radians(150.0)])
+STANCE_ACCEL = np.array([math.radians(600.0), 0.2, 0.2, math.radians(200.0), math.radians(150.0)])
 
 
 def _decompose_yxz(q: np.ndarray) -> tuple[float, float]:

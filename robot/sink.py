@@ -39,6 +39,7 @@ class RobotSink:
         self.profile = profile if isinstance(profile, RobotProfile) else load_profile(profile)
         self.retargeter = Retargeter(self.profile, mode, control_rate_hz)
         self.driver = driver or DynamixelDriver(self.profile, port=port)
+        self.driver.dt_s = 1.0 / self.retargeter.control_rate_hz   # the write path's speed clip per tick
         self.is_open = False
 
     def open(self) -> "RobotSink":

@@ -9,8 +9,8 @@ Protocol 1.0 (e-Manual, "DYNAMIXEL Protocol 1.0"): ``FF FF ID LEN INST PARAMS...
 ``LEN = len(PARAMS) + 2`` and ``CHK = ~(ID + LEN + INST + sum(PARAMS)) & 0xFF``; status packets
 carry the error byte where the instruction would be.
 
-The CRC is written here from its definition (bit by bit) on purpose: the emulator must be an
-independent implementation, so that tests of dynamixel-sdk against it can fail.
+The CRC table is derived here from the polynomial (bit by bit) on purpose: the emulator must be
+an independent implementation, so that tests of dynamixel-sdk against it can fail.
 """
 
 from __future__ import annotations
@@ -25,13 +25,25 @@ MAX_LENGTH_V2 = 1024 - 7   # dynamixel-sdk's TXPACKET_MAX_LEN minus the fixed he
 MAX_LENGTH_V1 = 250 - 4
 
 
-def crc16(data: bytes | bytearray, crc: int = 0) -> int:
-    """CRC-16/BUYPASS (polynomial 0x8005, initial ``crc``, no reflection), as Protocol 2.0 uses."""
-    for byte in data:
-        crc ^= byte << 8
+def _crc_table() -> tuple[int, ...]:
+    """The 256 CRC-16 remainders of single bytes, from the polynomial 0x8005 bit by bit."""
+    table = []
+    for byte in range(256):
+        crc = byte << 8
         for _ in range(8):
             crc = ((crc << 1) ^ 0x8005) if crc & 0x8000 else (crc << 1)
             crc &= 0xFFFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16(data: bytes | bytearray, crc: int = 0) -> int:
+    """CRC-16/BUYPASS (polynomial 0x8005, initial ``crc``, no reflection), as Protocol 2.0 uses."""
+    for byte in data:
+        crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[(crc >> 8) ^ byte]
     return crc
 
 

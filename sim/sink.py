@@ -29,7 +29,7 @@ def stick_figure(rotations: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     pos, _ = forward_kinematics(np.asarray(rotations, np.float64))
     img = np.full((h, w, 3), 30, np.uint8)
     scale = 0.42 * h
-    px = w / 2 - pos[:, 0] * scale          # viewer faces the dancer: SMPL +x (left) is image left
+    px = w / 2 + pos[:, 0] * scale          # front view: the dancer's left (SMPL +x) is image right
     py = h * 0.45 - pos[:, 1] * scale
     for j in range(1, len(PARENTS)):
         p = PARENTS[j]
