@@ -44,6 +44,7 @@ def small_dataset(tmp_path):
     root = tmp_path / "data"
     write_sequence(root / "DANCE_W_1", smooth_dance(200), start_frame=25, end_frame=228, audio=clicks(11.0, 0.6))
     write_sequence(root / "DANCE_C_9", smooth_dance(150, period_s=0.5))  # motion only
+    write_sequence(root / "DANCE_W_2", smooth_dance(120, period_s=0.6))  # motion only, a style with music
     write_sequence(root / "DANCE_R_2", smooth_dance(100), start_frame=50, end_frame=150, audio=clicks(3.0, 0.6))
     return root
 
@@ -55,8 +56,8 @@ def test_prepare_writes_the_agreed_format_and_reports(small_dataset, tmp_path):
     # The song of DANCE_R_2 ends at 3 s, its span at 150 / 25 = 6 s: reported and skipped, not fatal.
     assert [p["sequence"] for p in total["problems"]] == ["DANCE_R_2"]
     assert "DANCE_R_2/audio.mp3" in total["problems"][0]["error"] and "shorter than the span" in total["problems"][0]["error"]
-    assert sorted(p.name for p in cache.glob("*.npz")) == ["DANCE_C_9.npz", "DANCE_W_1.npz"]
-    assert json.loads((cache / "report.json").read_text())["total"]["sequences"] == 2
+    assert sorted(p.name for p in cache.glob("*.npz")) == ["DANCE_C_9.npz", "DANCE_W_1.npz", "DANCE_W_2.npz"]
+    assert json.loads((cache / "report.json").read_text())["total"]["sequences"] == 3
 
     dim = FeatureConfig().dim
     with np.load(cache / "DANCE_W_1.npz") as d:
@@ -81,6 +82,11 @@ def test_prepare_writes_the_agreed_format_and_reports(small_dataset, tmp_path):
     assert set(seq["timing_evidence"]) == {"contiguous", "spread", "to_end"}
     c9 = report["sequences"]["DANCE_C_9"]
     assert not c9["has_audio"] and c9["retiming"] is None and c9["frames"] == 150
+    assert c9["beat_interval_hint_s"] is None  # no cha-cha with music to take a tempo prior from
+    w2 = report["sequences"]["DANCE_W_2"]
+    assert w2["beat_interval_hint_s"] == pytest.approx(seq["median_beat_interval_s"])
+    assert w2["median_beat_interval_s"] == pytest.approx(0.6, abs=0.05)
+    assert total["styles"]["waltz"]["beat_interval_outliers"] == {}
 
 
 def test_rerun_skips_unchanged_and_redoes_changed(small_dataset, tmp_path):
@@ -88,20 +94,20 @@ def test_rerun_skips_unchanged_and_redoes_changed(small_dataset, tmp_path):
     prepare_dataset(small_dataset, cache, progress=False)
     before = {p.name: p.stat().st_mtime_ns for p in cache.glob("*.npz")}
     again = prepare_dataset(small_dataset, cache, progress=False)
-    assert again["total"]["skipped_unchanged"] == 2 and again["total"]["prepared_now"] == 0
+    assert again["total"]["skipped_unchanged"] == 3 and again["total"]["prepared_now"] == 0
     assert {p.name: p.stat().st_mtime_ns for p in cache.glob("*.npz")} == before
     assert again["sequences"]["DANCE_W_1"]["ik_mpjpe_cm"] > 0  # the stored report is reused
     cfg = small_dataset / "DANCE_C_9" / "config.json"
     cfg.write_text(json.dumps({"start_position": 0, "end_position": 160}))
     third = prepare_dataset(small_dataset, cache, progress=False)
-    assert third["total"]["skipped_unchanged"] == 1 and third["total"]["prepared_now"] == 1
+    assert third["total"]["skipped_unchanged"] == 2 and third["total"]["prepared_now"] == 1
     raw = prepare_dataset(small_dataset, cache, timing="raw", progress=False)  # timing is an input too
     assert raw["total"]["skipped_unchanged"] == 0
 
 
 def test_raw_timing_keeps_the_files_frames(small_dataset, tmp_path):
     report = prepare_dataset(small_dataset, tmp_path / "raw", timing="raw", progress=False, jobs=2)
-    assert report["total"]["prepared_now"] == 2 and len(report["total"]["problems"]) == 1  # worker processes
+    assert report["total"]["prepared_now"] == 3 and len(report["total"]["problems"]) == 1  # worker processes
     seqs = {s.name: s for s in load_prepared(tmp_path / "raw")}
     w1 = seqs["DANCE_W_1"]
     assert not w1.retimed and w1.num_frames == 200

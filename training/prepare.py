@@ -85,10 +85,12 @@ def _code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def input_hash(folder: Path, *, timing: str, config: FeatureConfig) -> str:
-    """Hash of a sequence folder's files, the timing, the feature config and the code version."""
+def input_hash(folder: Path, *, timing: str, config: FeatureConfig, beat_interval_hint_s: float | None = None) -> str:
+    """Hash of a sequence folder's files, the timing, the feature config, the beat-interval prior
+    (motion-only sequences) and the code version."""
     h = hashlib.sha1(_code_fingerprint().encode())
-    h.update(json.dumps({"timing": timing, "features": config.to_dict()}, sort_keys=True).encode())
+    hint = None if beat_interval_hint_s is None else round(float(beat_interval_hint_s), 4)
+    h.update(json.dumps({"timing": timing, "features": config.to_dict(), "hint": hint}, sort_keys=True).encode())
     for fname in ("config.json", "skeletons.json", "audio.mp3"):
         p = folder / fname
         h.update(fname.encode())
@@ -106,16 +108,32 @@ def _beats_report(positions: np.ndarray, beats_s: np.ndarray) -> dict:
             "chance_matched": ch.matched if ch else float("nan"), "chance_ratio": ch.ratio if ch else float("nan")}
 
 
-def _motion_beats(positions: np.ndarray) -> np.ndarray:
-    """Beats of a dance without music: librosa's tracker on the inverted mean joint speed."""
+def _motion_beats(positions: np.ndarray, beat_interval_hint_s: float | None = None) -> np.ndarray:
+    """Beats of a dance without music: librosa's tracker on the inverted mean joint speed.
+
+    With ``beat_interval_hint_s`` (the style's median music beat interval) the dance's tempo is
+    estimated under a prior centred there (a quarter octave wide), so it is not counted at double
+    or half speed (unguided, the waltzes came out at 0.36 s against their music's 0.68 s).
+    """
     import librosa
 
     speed = mean_joint_speed(positions, DANCE_FPS)
-    env = np.maximum(0.0, np.median(speed) - speed)  # peaks at the speed minima
-    hop = 1
-    _, beats = librosa.beat.beat_track(onset_envelope=env.astype(np.float32), sr=int(DANCE_FPS), hop_length=hop,
-                                       units="time")
+    env = np.maximum(0.0, np.median(speed) - speed).astype(np.float32)  # peaks at the speed minima
+    bpm = None
+    if beat_interval_hint_s:
+        bpm = float(librosa.feature.tempo(onset_envelope=env, sr=DANCE_FPS, hop_length=1,
+                                          start_bpm=60.0 / beat_interval_hint_s, std_bpm=0.25)[0])
+    _, beats = librosa.beat.beat_track(onset_envelope=env, sr=DANCE_FPS, hop_length=1, units="time", bpm=bpm)
     return np.asarray(beats, dtype=np.float64)
+
+
+def _style_beat_intervals(reports) -> dict[str, float]:
+    """Median over each style's sequences with music of their median beat interval (s)."""
+    by_style: dict[str, list[float]] = {}
+    for r in reports:
+        if r.get("has_audio") and r.get("median_beat_interval_s"):
+            by_style.setdefault(r["style"], []).append(r["median_beat_interval_s"])
+    return {k: float(np.median(v)) for k, v in by_style.items()}
 
 
 def _ik_report(fit: ik.IKResult) -> dict:
@@ -133,9 +151,12 @@ def _ik_report(fit: ik.IKResult) -> dict:
     }
 
 
-def prepare_sequence(seq: TangSequence, *, timing: str = "retimed",
-                     config: FeatureConfig | None = None) -> PreparedSequence:
+def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: FeatureConfig | None = None,
+                     beat_interval_hint_s: float | None = None) -> PreparedSequence:
     """Fit, (re-)time and attach music to one loaded sequence.
+
+    ``beat_interval_hint_s`` (motion-only sequences) centres the tempo prior of the dance's own
+    beats.
 
     Raises
     ------
@@ -152,9 +173,9 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed",
     feature_fps = config.fps
     if not seq.has_audio:
         rot, trans = fit.rotations, fit.root_translation
-        beats = _motion_beats(fit.positions_m)
+        beats = _motion_beats(fit.positions_m, beat_interval_hint_s)
         music = np.zeros((0, config.dim), dtype=np.float32)
-        report.update(timing="raw", retiming=None)
+        report.update(timing="raw", retiming=None, beat_interval_hint_s=beat_interval_hint_s)
         retimed = False
     else:
         check_song_duration(seq, song_duration_s(seq.audio_path))
@@ -196,7 +217,8 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed",
         if retimed:
             pos, _ = forward_kinematics(rot.astype(np.float64), trans.astype(np.float64))
             report["retiming"]["after"] = _beats_report(pos, beats)
-    report.update(frames=int(rot.shape[0]), seconds=float(rot.shape[0] / fps), beats=int(len(beats)))
+    report.update(frames=int(rot.shape[0]), seconds=float(rot.shape[0] / fps), beats=int(len(beats)),
+                  median_beat_interval_s=float(np.median(np.diff(beats))) if len(beats) > 1 else None)
     return PreparedSequence(rotations=np.asarray(rot, np.float32), root_translation=np.asarray(trans, np.float32),
                             fps=fps, style=seq.style, name=seq.name, has_audio=seq.has_audio,
                             music_features=np.asarray(music, np.float32), feature_fps=float(feature_fps),
@@ -280,6 +302,13 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
                 tot = sum(r["dance_beats"] for r in rs)
                 s[f"beat_matching_{when}"] = sum(r["matched"] for r in rs) / tot if tot else float("nan")
                 s[f"chance_{when}"] = sum(r["chance_matched"] for r in rs) / tot if tot else float("nan")
+        ibi = {e["name"]: e["median_beat_interval_s"] for e in es if e.get("median_beat_interval_s")}
+        music_ibi = [ibi[e["name"]] for e in es if e["has_audio"] and e["name"] in ibi]
+        if music_ibi:
+            med = float(np.median(music_ibi))
+            s["median_beat_interval_s"] = med
+            # Beat tracks at another metrical level than the style's other songs (octave errors).
+            s["beat_interval_outliers"] = {n: v for n, v in ibi.items() if abs(np.log(v / med)) > np.log(1.25)}
         ev = [e["timing_evidence"] for e in es if e.get("timing_evidence")]
         if ev:
             s["timing_evidence"] = {}
@@ -315,12 +344,12 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
 
 
 def _work(args: tuple) -> tuple[str, dict | None, dict | None]:
-    folder, out_path, timing, config_dict, h = args
+    folder, out_path, timing, config_dict, h, hint = args
     config = FeatureConfig.from_dict(config_dict)
     t0 = time.perf_counter()
     try:
         seq = load_sequence(folder)
-        prepared = prepare_sequence(seq, timing=timing, config=config)
+        prepared = prepare_sequence(seq, timing=timing, config=config, beat_interval_hint_s=hint)
     except MdotError as exc:
         return Path(folder).name, None, {"sequence": Path(folder).name, "error": str(exc)}
     prepared.report["input_hash"] = h
@@ -349,46 +378,54 @@ def prepare_dataset(data_dir: str | Path, cache_dir: str | Path | None = None, *
     folders = list_sequences(data_dir)
     entries: dict[str, dict] = {}
     problems: list[dict] = []
-    todo = []
-    skipped = 0
-    for folder in folders:
-        path = out / f"{folder.name}.npz"
-        h = input_hash(folder, timing=timing, config=config)
-        if path.is_file():
-            try:
-                cached, old = _read_npz(path)
-                if old == h:
-                    entries[folder.name] = cached.report
-                    skipped += 1
-                    continue
-            except DataError:
-                pass  # unreadable cache entry: prepared again
-        todo.append((str(folder), str(path), timing, config.to_dict(), h))
-    bar = tqdm(total=len(folders), initial=skipped, desc="prepare", unit="seq", disable=not progress)
-    if jobs > 1 and len(todo) > 1:
-        from concurrent.futures import ProcessPoolExecutor
+    skipped = prepared_now = 0
+    bar = tqdm(total=len(folders), desc="prepare", unit="seq", disable=not progress)
+    # Songs first: the motion-only sequences' beats take their style's beat interval as a prior.
+    with_audio = [f for f in folders if (f / "audio.mp3").is_file()]
+    phases = [with_audio, [f for f in folders if f not in with_audio]]
+    for phase, group in enumerate(phases):
+        hints = _style_beat_intervals(entries.values()) if phase else {}
+        todo = []
+        for folder in group:
+            path = out / f"{folder.name}.npz"
+            hint = hints.get(dataset.style_of(folder.name)) if phase else None
+            h = input_hash(folder, timing=timing, config=config, beat_interval_hint_s=hint)
+            if path.is_file():
+                try:
+                    cached, old = _read_npz(path)
+                    if old == h:
+                        entries[folder.name] = cached.report
+                        skipped += 1
+                        bar.update(1)
+                        continue
+                except DataError:
+                    pass  # unreadable cache entry: prepared again
+            todo.append((str(folder), str(path), timing, config.to_dict(), h, hint))
+        if jobs > 1 and len(todo) > 1:
+            from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker) as pool:
             results = []
-            for r in pool.map(_work, todo):
-                results.append(r)
-                bar.update(1)
-    else:
-        results = []
-        for item in todo:
-            results.append(_work(item))
-            bar.update(1)
-    bar.close()
-    for (name, rep, prob), item in zip(results, todo):
-        if prob is not None:
-            problems.append(prob)
-            Path(item[1]).unlink(missing_ok=True)
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker) as pool:
+                for r in pool.map(_work, todo):
+                    results.append(r)
+                    bar.update(1)
         else:
-            entries[name] = rep
+            results = []
+            for item in todo:
+                results.append(_work(item))
+                bar.update(1)
+        for (name, rep, prob), item in zip(results, todo):
+            if prob is not None:
+                problems.append(prob)
+                Path(item[1]).unlink(missing_ok=True)
+            else:
+                entries[name] = rep
+                prepared_now += 1
+    bar.close()
     order = [f.name for f in folders if f.name in entries]
     report = _summarise([entries[n] for n in order], problems, time.perf_counter() - t0, timing)
     report["total"]["skipped_unchanged"] = skipped
-    report["total"]["prepared_now"] = len(todo) - len(problems)
+    report["total"]["prepared_now"] = prepared_now
     tmp = out / "report.json.part"
     tmp.write_text(json.dumps(report, indent=1, allow_nan=True))
     tmp.replace(out / "report.json")
