@@ -24,6 +24,8 @@ import numpy as np
 
 
 def pty_run(dance: Path, seconds: float, mode: str) -> dict:
+    from robot.dynamixel import DynamixelDriver
+    from robot.profile import load_profile
     from robot.sink import RobotSink
     from sim.play import load_dance, resample
 
@@ -34,7 +36,9 @@ def pty_run(dance: Path, seconds: float, mode: str) -> dict:
         path = proc.stdout.readline().strip()
         poses = resample(load_dance(dance), 50.0, seconds)
         errors, late = [], 0
-        with RobotSink("op3", port=path, mode=mode) as sink:
+        prof = load_profile("op3")
+        driver = DynamixelDriver(prof, port=path, retries=5)   # a loaded host can starve the server
+        with RobotSink(prof, mode=mode, driver=driver) as sink:
             d, prev, t0 = sink.driver, None, time.monotonic()
             for k, rot in enumerate(poses):
                 cmd = sink.send(rot, None, k / 50.0)

@@ -27,6 +27,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=None, help="play at most this long per dance")
     ap.add_argument("--per-style", type=int, default=None, help="at most this many dances per style")
     ap.add_argument("--profile", default="op3")
+    ap.add_argument("--reverse", action="store_true", help="play the dances in reverse order")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
 
@@ -41,6 +42,8 @@ def main(argv=None) -> int:
         for f in files:
             by_style[f.stem.split("_")[1]].append(f)
         files = [f for fs in by_style.values() for f in fs[: args.per_style]]
+    if args.reverse:
+        files = files[::-1]
     results = []
     for mode in args.modes.split(","):
         for f in files:

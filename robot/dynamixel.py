@@ -16,7 +16,7 @@ naming the servo. :meth:`close` eases to the rest pose at a safe speed before to
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import dynamixel_sdk as sdk
 import numpy as np
@@ -72,7 +72,6 @@ class ServoState:
     current_or_load: np.ndarray
     temperature_c: np.ndarray
     hardware_error: np.ndarray
-    time_s: np.ndarray = field(default=None)
 
 
 class DynamixelDriver:

@@ -336,7 +336,7 @@ class VirtualBus:
             self.stats.instruction_errors += 1
         return [self._status(s, code, params)]
 
-    def _addr_len(self, p: bytes, *, bulk: bool = False) -> tuple[int, int]:
+    def _addr_len(self, p: bytes) -> tuple[int, int]:
         if self.protocol == 2.0:
             return p[0] | (p[1] << 8), p[2] | (p[3] << 8)
         return p[0], p[1]

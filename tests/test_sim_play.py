@@ -115,6 +115,7 @@ def test_ctrl_c_eases_to_rest_then_torque_off():
 
 def test_unmodified_driver_over_a_pty_tracks_the_simulator():
     """`mdot sim-bus --pybullet` in its own process; the driver streams in real time to its pty."""
+    from robot.dynamixel import DynamixelDriver
     from robot.sink import RobotSink
 
     proc = subprocess.Popen([sys.executable, "-m", "mdot_live.cli", "sim-bus", "--profile", "op3", "--pybullet",
@@ -124,7 +125,8 @@ def test_unmodified_driver_over_a_pty_tracks_the_simulator():
         assert path.startswith("/dev/")
         poses = resample(synthetic_dance(4.0, seed=5), 50.0)
         errors = []
-        with RobotSink("op3", port=path) as sink:
+        prof = load_profile("op3")
+        with RobotSink(prof, driver=DynamixelDriver(prof, port=path, retries=5)) as sink:
             d, prev, t0 = sink.driver, None, time.monotonic()
             for k, rot in enumerate(poses):
                 cmd = sink.send(rot, None, k / 50.0)
