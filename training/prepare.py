@@ -127,13 +127,52 @@ def _motion_beats(positions: np.ndarray, beat_interval_hint_s: float | None = No
     return np.asarray(beats, dtype=np.float64)
 
 
+def _fix_beat_level(beats_s: np.ndarray, *, start_s: float, end_s: float, hint_s: float, onset: np.ndarray,
+                    onset_fps: float) -> tuple[np.ndarray, dict | None]:
+    """Bring a beat track tracked at twice or half its style's tempo to the style's level.
+
+    Twice (median interval within a quarter octave of ``hint_s / 2``): every other beat is kept,
+    the parity with the larger summed onset strength at its beats (a music-only choice). Half:
+    a beat is inserted halfway between neighbours. Otherwise the beats are returned unchanged.
+    """
+    inside = beats_s[(beats_s >= start_s) & (beats_s <= end_s)]
+    if inside.size < 4:
+        return beats_s, None
+    ibi = float(np.median(np.diff(inside)))
+    level = np.log2(ibi / hint_s)
+    if abs(level + 1) < 0.25:
+        idx = np.clip(np.round(beats_s * onset_fps).astype(int) - 1, 0, len(onset) - 1)
+        strength = [float(onset[idx[p::2]].sum()) for p in (0, 1)]
+        parity = int(np.argmax(strength))
+        return beats_s[parity::2], {"from_interval_s": ibi, "action": "halved", "kept_parity": parity}
+    if abs(level - 1) < 0.25:
+        mids = 0.5 * (beats_s[:-1] + beats_s[1:])
+        return np.sort(np.concatenate([beats_s, mids])), {"from_interval_s": ibi, "action": "doubled"}
+    return beats_s, None
+
+
+def _is_octave_off(interval_s: float | None, median_s: float | None) -> bool:
+    if not interval_s or not median_s:
+        return False
+    return abs(abs(np.log2(interval_s / median_s)) - 1) < 0.25
+
+
+def _tracked_interval(report: dict) -> float | None:
+    """A song's median beat interval as the tracker gave it (before any level fix)."""
+    fix = report.get("beat_level_fix")
+    return fix["from_interval_s"] if fix else report.get("median_beat_interval_s")
+
+
 def _style_beat_intervals(reports) -> dict[str, float]:
-    """Median over each style's sequences with music of their median beat interval (s)."""
+    """Per style, the median over its songs of their tracked median beat interval (s, to 1 ms).
+
+    Tracked intervals do not depend on any fix, so the result is the same on every run."""
     by_style: dict[str, list[float]] = {}
     for r in reports:
-        if r.get("has_audio") and r.get("median_beat_interval_s"):
-            by_style.setdefault(r["style"], []).append(r["median_beat_interval_s"])
-    return {k: float(np.median(v)) for k, v in by_style.items()}
+        ibi = _tracked_interval(r) if r.get("has_audio") else None
+        if ibi:
+            by_style.setdefault(r["style"], []).append(ibi)
+    return {k: round(float(np.median(v)), 3) for k, v in by_style.items()}
 
 
 def _ik_report(fit: ik.IKResult) -> dict:
@@ -155,8 +194,9 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: Feat
                      beat_interval_hint_s: float | None = None) -> PreparedSequence:
     """Fit, (re-)time and attach music to one loaded sequence.
 
-    ``beat_interval_hint_s`` (motion-only sequences) centres the tempo prior of the dance's own
-    beats.
+    ``beat_interval_hint_s`` is the style's median beat interval: a motion-only sequence's own
+    beats take it as their tempo prior; a song tracked at twice or half that tempo is brought to it
+    (:func:`_fix_beat_level`).
 
     Raises
     ------
@@ -169,13 +209,14 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: Feat
     fit = ik.fit_points(seq.points_cm, name=seq.name)
     report = {"name": seq.name, "style": seq.style, "has_audio": seq.has_audio, "raw_frames": seq.num_frames,
               "span_frames": seq.end_frame - seq.start_frame, **_ik_report(fit), "problems": []}
+    report["beat_interval_hint_s"] = beat_interval_hint_s
     fps = seq.fps
     feature_fps = config.fps
     if not seq.has_audio:
         rot, trans = fit.rotations, fit.root_translation
         beats = _motion_beats(fit.positions_m, beat_interval_hint_s)
         music = np.zeros((0, config.dim), dtype=np.float32)
-        report.update(timing="raw", retiming=None, beat_interval_hint_s=beat_interval_hint_s)
+        report.update(timing="raw", retiming=None)
         retimed = False
     else:
         check_song_duration(seq, song_duration_s(seq.audio_path))
@@ -184,6 +225,11 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: Feat
         y = load_audio(seq.audio_path, sr=config.sr, duration_s=raw_end_s + _MARGIN_S)
         frames, _ = extract_features(y=y, sr=config.sr, config=config)
         song_beats = offline_beats(y=y, sr=config.sr)
+        if beat_interval_hint_s:
+            song_beats, fix = _fix_beat_level(song_beats, start_s=start_s, end_s=raw_end_s,
+                                              hint_s=beat_interval_hint_s, onset=frames[:, config.onset_column],
+                                              onset_fps=feature_fps)
+            report["beat_level_fix"] = fix
         raw_beats = song_beats[(song_beats >= start_s) & (song_beats <= raw_end_s)] - start_s
         before = _beats_report(fit.positions_m, raw_beats)
         report["timing_evidence"] = retime.timing_evidence(
@@ -307,8 +353,10 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
         if music_ibi:
             med = float(np.median(music_ibi))
             s["median_beat_interval_s"] = med
-            # Beat tracks at another metrical level than the style's other songs (octave errors).
+            # Beat tracks still at another metrical level than the style's other songs, and the
+            # songs whose level was fixed (octave errors of the tracker).
             s["beat_interval_outliers"] = {n: v for n, v in ibi.items() if abs(np.log(v / med)) > np.log(1.25)}
+            s["beat_level_fixes"] = {e["name"]: e["beat_level_fix"] for e in es if e.get("beat_level_fix")}
         ev = [e["timing_evidence"] for e in es if e.get("timing_evidence")]
         if ev:
             s["timing_evidence"] = {}
@@ -380,47 +428,82 @@ def prepare_dataset(data_dir: str | Path, cache_dir: str | Path | None = None, *
     problems: list[dict] = []
     skipped = prepared_now = 0
     bar = tqdm(total=len(folders), desc="prepare", unit="seq", disable=not progress)
-    # Songs first: the motion-only sequences' beats take their style's beat interval as a prior.
-    with_audio = [f for f in folders if (f / "audio.mp3").is_file()]
-    phases = [with_audio, [f for f in folders if f not in with_audio]]
-    for phase, group in enumerate(phases):
-        hints = _style_beat_intervals(entries.values()) if phase else {}
-        todo = []
-        for folder in group:
-            path = out / f"{folder.name}.npz"
-            hint = hints.get(dataset.style_of(folder.name)) if phase else None
-            h = input_hash(folder, timing=timing, config=config, beat_interval_hint_s=hint)
-            if path.is_file():
-                try:
-                    cached, old = _read_npz(path)
-                    if old == h:
-                        entries[folder.name] = cached.report
-                        skipped += 1
-                        bar.update(1)
-                        continue
-                except DataError:
-                    pass  # unreadable cache entry: prepared again
-            todo.append((str(folder), str(path), timing, config.to_dict(), h, hint))
-        if jobs > 1 and len(todo) > 1:
+    def run(items: list[tuple]) -> None:
+        nonlocal prepared_now
+        if jobs > 1 and len(items) > 1:
             from concurrent.futures import ProcessPoolExecutor
 
-            results = []
             with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker) as pool:
-                for r in pool.map(_work, todo):
+                results = []
+                for r in pool.map(_work, items):
                     results.append(r)
                     bar.update(1)
         else:
             results = []
-            for item in todo:
+            for item in items:
                 results.append(_work(item))
                 bar.update(1)
-        for (name, rep, prob), item in zip(results, todo):
+        for (name, rep, prob), item in zip(results, items):
             if prob is not None:
                 problems.append(prob)
+                entries.pop(name, None)
                 Path(item[1]).unlink(missing_ok=True)
             else:
                 entries[name] = rep
                 prepared_now += 1
+
+    def pending(folder: Path, hint: float | None, *, count: bool = True) -> tuple | None:
+        """The work item for ``folder``, or None when its cached file is up to date."""
+        nonlocal skipped
+        path = out / f"{folder.name}.npz"
+        h = input_hash(folder, timing=timing, config=config, beat_interval_hint_s=hint)
+        if path.is_file():
+            try:
+                cached, old = _read_npz(path)
+                if old == h:
+                    entries[folder.name] = cached.report
+                    if count:
+                        skipped += 1
+                        bar.update(1)
+                    return None
+            except DataError:
+                pass  # unreadable cache entry: prepared again
+        return (str(folder), str(path), timing, config.to_dict(), h, hint)
+
+    # 1. Songs, as tracked (or with the level fix a cached file was made with).
+    with_audio = [f for f in folders if (f / "audio.mp3").is_file()]
+    first = []
+    for folder in with_audio:
+        old_hint = None
+        cached_path = out / f"{folder.name}.npz"
+        if cached_path.is_file():
+            try:
+                old_hint = _read_npz(cached_path)[0].report.get("beat_interval_hint_s")
+            except DataError:
+                old_hint = None
+        item = pending(folder, old_hint)
+        if item is not None:
+            first.append(item)
+    run(first)
+    # 2. Songs tracked at twice or half their style's tempo: again, brought to the style's level.
+    hints = _style_beat_intervals(entries.values())
+    again = []
+    for folder in with_audio:
+        rep = entries.get(folder.name)
+        if rep is None:
+            continue
+        hint = hints.get(rep["style"])
+        want = hint if _is_octave_off(_tracked_interval(rep), hint) else None
+        if (rep.get("beat_interval_hint_s") or None) != want:
+            item = pending(folder, want, count=False)
+            if item is not None:
+                again.append(item)
+                bar.total += 1
+    run(again)
+    # 3. Motion-only sequences, with their style's beat interval as tempo prior.
+    hints = _style_beat_intervals(entries.values())
+    run([item for item in (pending(f, hints.get(dataset.style_of(f.name))) for f in folders if f not in with_audio)
+         if item is not None])
     bar.close()
     order = [f.name for f in folders if f.name in entries]
     report = _summarise([entries[n] for n in order], problems, time.perf_counter() - t0, timing)
