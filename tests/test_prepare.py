@@ -72,6 +72,7 @@ def test_prepare_writes_the_agreed_format_and_reports(small_dataset, tmp_path):
         assert np.median(np.diff(beats)) == pytest.approx(0.6, abs=0.03)  # the click track's beat
 
     seq = report["sequences"]["DANCE_W_1"]
+    assert abs(seq["song_offset_s"] - 1.0) <= 0.8  # start_position 25 = 1 s, moved by the warp
     assert seq["ik_bone_direction_error_deg"]["mean"] < 1e-3 and seq["ik_mpjpe_cm"] < 0.5
     for when in ("before", "after"):
         r = seq["retiming"][when]

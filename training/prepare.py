@@ -14,8 +14,11 @@ Cached file ``<cache>/<name>.npz`` keys (contracts.md): ``rotations (T,24,3,3) f
 motion's own clock, frame 0 at 0 s), ``retimed``; added: ``input_hash`` (skips unchanged
 sequences on a re-run), ``feature_config`` and ``report`` (JSON strings).
 
-Motion-only folders get no music; their ``beats_s`` are the dance's own beats (librosa's tracker
-on the inverted mean joint speed), so they still split into beat segments for the OT term.
+Beat levels: songs come first; each style's median (over its songs) of the tracked median beat
+interval then serves as a reference. A song tracked at twice or half that tempo is prepared again
+with its beats brought to the style's level (:func:`_fix_beat_level`); motion-only folders, which
+get no music, take it as the tempo prior of their own beats (librosa's tracker on the inverted
+mean joint speed), so they still split into comparable beat segments for the OT term.
 """
 
 from __future__ import annotations
@@ -254,6 +257,7 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: Feat
             retimed = True
             report.update(timing="retimed", retiming={"before": before, "warp": warp.rate_stats()})
         n = rot.shape[0]
+        report["song_offset_s"] = u0  # song time of frame 0 (render with the music from here)
         beats = song_beats[(song_beats >= u0) & (song_beats <= u0 + (n - 1) / fps)] - u0
         k0 = int(round(u0 * feature_fps))
         n_feat = int(round(n / fps * feature_fps))
@@ -356,6 +360,11 @@ def _summarise(entries: list[dict], problems: list[dict], elapsed_s: float, timi
             # Beat tracks still at another metrical level than the style's other songs, and the
             # songs whose level was fixed (octave errors of the tracker).
             s["beat_interval_outliers"] = {n: v for n, v in ibi.items() if abs(np.log(v / med)) > np.log(1.25)}
+            for e in es:
+                if e["name"] in s["beat_interval_outliers"]:
+                    e["problems"] = [p for p in e["problems"] if not p.startswith("beat interval")] + [
+                        f"beat interval {ibi[e['name']]:.3f} s is off the {style} median {med:.3f} s "
+                        "(not an octave, left as tracked)"]
             s["beat_level_fixes"] = {e["name"]: e["beat_level_fix"] for e in es if e.get("beat_level_fix")}
         ev = [e["timing_evidence"] for e in es if e.get("timing_evidence")]
         if ev:
