@@ -1,0 +1,292 @@
+"""Train the causal beat-activation network of the online beat tracker.
+
+Data: the beat-annotated GTZAN excerpts (``../shared/beat_dataset/gtzan_dev``, human labels), the
+dance songs (``../shared/dance_dataset``, librosa's offline beats as labels) and synthesised drum
+loops (:mod:`mdot_live.synth`, exact labels), plus silence and noise with no beats.
+
+Honest evaluation: the GTZAN excerpts are split into two folds (two excerpts per genre each).
+``--folds`` trains one network per fold on everything except that fold; the benchmark scores
+each excerpt with the network that never saw it. The shipped default network is trained on all.
+
+Usage::
+
+    python training/train_beat_net.py            # features cache + fold nets + default net
+    python training/train_beat_net.py --only all # just the default net
+
+Runs on one thread in a few minutes (features are cached after the first run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats  # noqa: E402
+from mdot_live.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
+from mdot_live.synth import beat_grid, click_track, synth_music  # noqa: E402
+
+N_FOLDS = 2
+
+
+def gtzan_clips(root: Path) -> list[tuple[str, Path, Path, int]]:
+    """(name, audio, beats file, fold) of every annotated excerpt; folds alternate within a genre."""
+    out = []
+    files = sorted(root.glob("*.flac"))
+    per_genre: dict[str, int] = {}
+    for f in files:
+        genre = f.name.split(".")[0]
+        i = per_genre.get(genre, 0)
+        per_genre[genre] = i + 1
+        out.append((f.stem, f, f.with_suffix(".beats"), i % N_FOLDS))
+    return out
+
+
+def dance_songs(root: Path) -> list[tuple[str, Path, bool]]:
+    """(name, audio, held_out) of every dance song; every fourth (sorted) is kept out of training."""
+    songs = sorted(root.glob("DANCE_*/audio.mp3"))
+    return [(song.parent.name, song, i % 4 == 3) for i, song in enumerate(songs)]
+
+
+def read_beats(path: Path) -> np.ndarray:
+    """Beat times (seconds) from a ``time<TAB>beat_in_bar`` annotation file."""
+    return np.loadtxt(path, ndmin=2)[:, 0].astype(np.float64)
+
+
+def _cached(key: str, make) -> dict:
+    f = cache_dir("beat_net") / f"{hashlib.sha1(key.encode()).hexdigest()[:16]}.npz"
+    if f.is_file():
+        return dict(np.load(f))
+    data = make()
+    np.savez(f, **data)
+    return data
+
+
+GTZAN_SPEEDS = (0.7, 0.8, 0.9, 1.1, 1.2, 1.3)  # speed-changed copies (tempo and pitch) for augmentation
+
+
+def _speed(y: np.ndarray, speed: float, sr: int) -> np.ndarray:
+    """Play ``y`` ``speed`` times faster (resampling: tempo and pitch change together)."""
+    import librosa
+
+    return librosa.resample(y, orig_sr=sr * speed, target_sr=sr).astype(np.float32)
+
+
+def prepare(config: FeatureConfig, *, n_synth: int = 60, verbose: bool = True) -> list[dict]:
+    """Feature frames and beat times of every training source (cached in ``cache_dir('beat_net')``)."""
+    items = []
+    cfg_key = json.dumps(config.to_dict(), sort_keys=True)
+    beat_root = shared_beat_dataset()
+    if beat_root is not None and (beat_root / "gtzan_dev").is_dir():
+        for name, audio, beats_file, fold in gtzan_clips(beat_root / "gtzan_dev"):
+            def make(audio=audio, beats_file=beats_file):
+                y = load_audio(audio, sr=config.sr)
+                frames, _ = extract_features(y=y, sr=config.sr, config=config)
+                return {"frames": frames, "beats_s": read_beats(beats_file)}
+            d = _cached(f"gtzan|{name}|{cfg_key}", make)
+            items.append({"name": name, "source": "gtzan", "fold": fold, **d})
+            for speed in GTZAN_SPEEDS:
+                def make_fast(audio=audio, beats_file=beats_file, speed=speed):
+                    y = _speed(load_audio(audio, sr=config.sr), speed, config.sr)
+                    frames, _ = extract_features(y=y, sr=config.sr, config=config)
+                    return {"frames": frames, "beats_s": read_beats(beats_file) / speed}
+                d = _cached(f"gtzan|{name}|x{speed}|{cfg_key}", make_fast)
+                items.append({"name": f"{name}@x{speed}", "source": "gtzan_aug", "fold": fold, **d})
+    dance_root = shared_dance_dataset()
+    if dance_root is not None:
+        for name, song, held_out in dance_songs(dance_root):
+            t0 = time.time()
+            def make(song=song):
+                y = load_audio(song, sr=config.sr)
+                frames, _ = extract_features(y=y, sr=config.sr, config=config)
+                return {"frames": frames, "beats_s": offline_beats(y=y, sr=config.sr)}
+            d = _cached(f"dance|{name}|{song.stat().st_size}|{cfg_key}", make)
+            if verbose and time.time() - t0 > 1:
+                print(f"  {name}: {len(d['frames'])} frames ({time.time() - t0:.0f} s)", flush=True)
+            # Every fourth song is kept out of all training, for an honest check on dance music.
+            items.append({"name": name, "source": "dance_test" if held_out else "dance", "fold": -1, **d})
+    rng = np.random.default_rng(1234)
+    for i in range(n_synth):
+        bpm = float(rng.uniform(60, 200))
+        meter = int(rng.choice([3, 4]))
+        def make(i=i, bpm=bpm, meter=meter):
+            m = synth_music(bpm=bpm, meter=meter, duration_s=20.0, sr=config.sr, seed=100 + i,
+                            start_s=float(np.random.default_rng(i).uniform(0, 1)))
+            gain = 10 ** np.random.default_rng(i).uniform(-1.5, 0)
+            noise = 10 ** np.random.default_rng(i + 1).uniform(-4, -1.5)
+            y = gain * m.y + noise * np.random.default_rng(i + 2).standard_normal(len(m.y)).astype(np.float32)
+            frames, _ = extract_features(y=y.astype(np.float32), sr=config.sr, config=config)
+            return {"frames": frames, "beats_s": m.beat_times_s}
+        d = _cached(f"synth2|{i}|{bpm}|{meter}|{cfg_key}", make)
+        items.append({"name": f"synth{i}", "source": "synth", "fold": -1, **d})
+    for i in range(n_synth // 3):
+        bpm = float(rng.uniform(55, 210))
+        def make(i=i, bpm=bpm):
+            r = np.random.default_rng(300 + i)
+            beats = beat_grid(bpm, duration_s=20.0, start_s=float(r.uniform(0, 1)))
+            y = click_track(beat_times_s=beats, duration_s=20.0, sr=config.sr, downbeat_times_s=beats[:: int(r.choice([3, 4]))],
+                            click_hz=float(r.uniform(400, 2000)))
+            y = y * 10 ** r.uniform(-1.5, 0) + 10 ** r.uniform(-4, -2) * r.standard_normal(len(y))
+            frames, _ = extract_features(y=y.astype(np.float32), sr=config.sr, config=config)
+            return {"frames": frames, "beats_s": beats}
+        d = _cached(f"click|{i}|{bpm}|{cfg_key}", make)
+        items.append({"name": f"click{i}", "source": "synth", "fold": -1, **d})
+    for i, kind in enumerate(["silence", "noise", "noise", "pink"]):
+        def make(i=i, kind=kind):
+            r = np.random.default_rng(500 + i)
+            n = 20 * config.sr
+            if kind == "silence":
+                y = 1e-4 * r.standard_normal(n)
+            elif kind == "noise":
+                y = 10 ** r.uniform(-2, -0.5) * r.standard_normal(n)
+            else:
+                y = np.cumsum(r.standard_normal(n)) * 1e-3
+                y -= np.convolve(y, np.ones(200) / 200, mode="same")
+            frames, _ = extract_features(y=y.astype(np.float32), sr=config.sr, config=config)
+            return {"frames": frames, "beats_s": np.zeros(0)}
+        d = _cached(f"neg|{i}|{kind}|{cfg_key}", make)
+        items.append({"name": f"{kind}{i}", "source": "negative", "fold": -1, **d})
+    return items
+
+
+SOURCE_WEIGHTS = {"gtzan": 0.15, "gtzan_aug": 0.3, "dance": 0.3, "synth": 0.15, "negative": 0.1}
+
+
+def beat_targets(n_frames: int, beats_s: np.ndarray, fps: float) -> np.ndarray:
+    """1 on the first frame stamped at or after each beat, 0.5 on the frame after, else 0."""
+    y = np.zeros(n_frames, dtype=np.float32)
+    k = np.ceil(np.asarray(beats_s) * fps - 1e-9).astype(int) - 1
+    k = k[(k >= 0) & (k < n_frames)]
+    nxt = k[k + 1 < n_frames] + 1
+    y[nxt] = np.maximum(y[nxt], 0.5)
+    y[k] = 1.0
+    return y
+
+
+def net_inputs(frames: np.ndarray) -> np.ndarray:
+    """[f_t, f_t - f_{t-2}] with the first frame repeated before the start (as at inference)."""
+    prev = np.concatenate([frames[:1], frames[:1], frames[:-2]])[: len(frames)]
+    return np.concatenate([frames, frames - prev], axis=1).astype(np.float32)
+
+
+def build_net(n_in: int, hidden: int):
+    import torch
+
+    class BeatNet(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.inp = torch.nn.Linear(n_in, hidden)
+            self.gru = torch.nn.GRU(hidden, hidden, batch_first=True)
+            self.out = torch.nn.Linear(hidden, 1)
+
+        def forward(self, x):  # (B, T, n_in), already standardised
+            h, _ = self.gru(torch.tanh(self.inp(x)))
+            return self.out(h).squeeze(-1)  # logits
+
+    return BeatNet()
+
+
+def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, seed: int,
+          crop: int = 500, batch: int = 16, verbose: bool = True) -> dict:
+    """Train on ``items``; return the weight dict that :class:`BeatActivationNet` loads."""
+    import torch
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    fps = config.fps
+    data = []
+    for it in items:
+        x = net_inputs(it["frames"])
+        if len(x) < crop:
+            continue
+        data.append((it["source"], x, beat_targets(len(x), it["beats_s"], fps)))
+    allx = np.concatenate([d[1] for d in data])
+    mean = allx.mean(axis=0)
+    std = allx.std(axis=0) + 1e-3
+    by_source: dict[str, list[int]] = {}
+    for i, d in enumerate(data):
+        by_source.setdefault(d[0], []).append(i)
+    sources = [s for s in SOURCE_WEIGHTS if s in by_source]
+    w = np.array([SOURCE_WEIGHTS[s] for s in sources])
+    w /= w.sum()
+    net = build_net(allx.shape[1], hidden)
+    opt = torch.optim.AdamW(net.parameters(), lr=3e-3, weight_decay=1e-3)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=3e-3, total_steps=steps)
+    c0_step = np.sqrt(config.n_mels)  # c0 moves by sqrt(n_mels) per dB of gain
+    t0 = time.time()
+    for step in range(steps):
+        xb = np.empty((batch, crop, allx.shape[1]), dtype=np.float32)
+        yb = np.empty((batch, crop), dtype=np.float32)
+        for b in range(batch):
+            src = sources[rng.choice(len(sources), p=w)]
+            _, x, y = data[by_source[src][rng.integers(len(by_source[src]))]]
+            s = rng.integers(0, len(x) - crop + 1)
+            xb[b] = x[s : s + crop]
+            yb[b] = y[s : s + crop]
+            xb[b, :, 0] += rng.uniform(-12, 12) * c0_step  # loudness augmentation
+        xt = torch.from_numpy((xb - mean) / std)
+        logits = net(xt)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits[:, 20:], torch.from_numpy(yb)[:, 20:])
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+        opt.step()
+        sched.step()
+        if verbose and (step % 200 == 0 or step == steps - 1):
+            print(f"    step {step:5d}  loss {loss.item():.4f}  ({time.time() - t0:.0f} s)", flush=True)
+    sd = {k: v.detach().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+    return {
+        "mean": mean.astype(np.float32), "std": std.astype(np.float32),
+        "w_in": sd["inp.weight"], "b_in": sd["inp.bias"],
+        "w_ih": sd["gru.weight_ih_l0"], "b_ih": sd["gru.bias_ih_l0"],
+        "w_hh": sd["gru.weight_hh_l0"], "b_hh": sd["gru.bias_hh_l0"],
+        "w_out": sd["out.weight"], "b_out": sd["out.bias"],
+        "feature_config": np.array(json.dumps(config.to_dict(), sort_keys=True)),
+        "training": np.array(json.dumps({"steps": steps, "hidden": hidden, "seed": seed, "crop": crop,
+                                         "batch": batch, "items": [it["name"] for it in items]})),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--prepare-only", action="store_true")
+    parser.add_argument("--only", choices=["all", "folds"], default=None)
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--hidden", type=int, default=32)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out-dir", type=Path, default=ASSET_DIR)
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    config = FeatureConfig()
+    items = prepare(config)
+    print(f"{len(items)} items, {sum(len(i['frames']) for i in items)} frames")
+    if args.prepare_only:
+        return 0
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    items = [i for i in items if i["source"] != "dance_test"]
+    runs = []
+    if args.only in (None, "folds"):
+        runs += [(f"beat_net_fold{f}.npz", [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
+    if args.only in (None, "all"):
+        runs.append(("beat_net.npz", items))
+    for name, train_items in runs:
+        print(f"training {name} on {len(train_items)} items", flush=True)
+        weights = train(train_items, config, steps=args.steps, hidden=args.hidden, seed=args.seed)
+        np.savez_compressed(args.out_dir / name, **weights)
+        print(f"  wrote {args.out_dir / name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
