@@ -14,7 +14,8 @@ Method
    bend), sway and lean (from the pelvis over the feet and the chest tilt), each bounded, then
    scaled down until the whole-body centre of mass (URDF masses) is inside the feet's support
    polygon with ``margin_m``; leg angles come from closed-form leg IK. ``full``: each leg takes the
-   human hip, knee and ankle angles. ``upper``: a fixed stance. Root translation is not executed.
+   human hip and knee angles (no adduction past straight down) and the ankles keep the feet level
+   under an upright torso. ``upper``: a fixed stance. Root translation is not executed.
 5. Safety: a two-tap average (0.5 tick of lag) smooths, then angles are clamped to the profile
    limits and each step to the velocity limit at the control rate.
 """
@@ -205,10 +206,11 @@ class Retargeter:
             thigh = pelvis @ rot_z(yaw) @ rot_x(roll) @ rot_y(pitch)
             d = thigh.T @ g[J[f"{s}_knee"]] @ self._cal[f"{side}_knee"] @ DOWN
             knee = math.atan2(-d[0], -d[2])
-            shank = thigh @ rot_y(knee)
-            ap, ar = _decompose_yxz(shank.T @ g[J[f"{s}_ankle"]])
             # legs never adduct past straight down, so they cannot cross
             roll = max(roll, 0.0) if side == "l" else min(roll, 0.0)
+            # feet level under an upright torso: the ankle undoes the leg's pitch and roll
+            foot = rot_z(yaw) @ rot_x(roll) @ rot_y(pitch + knee)
+            ap, ar = _decompose_yxz(foot.T @ rot_z(yaw))
             out.update({f"{side}_hip_yaw": yaw, f"{side}_hip_roll": roll, f"{side}_hip_pitch": pitch,
                         f"{side}_knee": knee, f"{side}_ank_pitch": ap, f"{side}_ank_roll": ar})
         return out
