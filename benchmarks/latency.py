@@ -23,6 +23,7 @@ depend on the weights); it is labelled as such in the output.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -63,15 +64,17 @@ class NullSink:
         pass
 
 
-def control_baseline(rate_hz: float, duration_s: float) -> tuple[float, float]:
+def control_baseline(rate_hz: float, duration_s: float, priority: int | None) -> tuple[float, float]:
     """Jitter p50/p99 (ms) of the control loop alone: scheduler idle, nothing else running."""
     from mdot_live.control_loop import ControlLoop
     from mdot_live.scheduler import Scheduler
 
-    loop = ControlLoop(Scheduler(), [NullSink()], rate_hz=rate_hz)
+    loop = ControlLoop(Scheduler(), [NullSink()], rate_hz=rate_hz, realtime_priority=priority)
     loop.start(time.perf_counter())
     time.sleep(duration_s)
     loop.stop()
+    if loop.error is not None:
+        raise loop.error
     return loop.stats.jitter_percentile_ms(50), loop.stats.jitter_percentile_ms(99)
 
 
@@ -107,6 +110,8 @@ def main() -> None:
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--style", default="cha-cha")
     p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
+    p.add_argument("--sim", action="store_true", help="also drive the simulator (BackgroundSink), as mdot perform does")
     args = p.parse_args()
     default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
 
@@ -119,19 +124,26 @@ def main() -> None:
     fc = gen.feature_config
     music, style = demo_music(args.style, duration_s=args.duration_s, tempo_bpm=None, sr=fc.sr)
     print(f"generator: {label}; demo music {style}, {args.duration_s:.0f} s; control {args.rate:g} Hz; "
-          f"tracker {args.tracker}; torch {torch.__version__}")
+          f"tracker {args.tracker}; control priority {args.realtime_priority or 'normal'}; sinks: {'simulator + ' if args.sim else ''}null; torch {torch.__version__}; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
-    base50, base99 = control_baseline(args.rate, min(10.0, args.duration_s))
+    base50, base99 = control_baseline(args.rate, min(10.0, args.duration_s), args.realtime_priority)
     print(f"control loop alone      jitter p50 {base50:6.3f} ms  p99 {base99:6.3f} ms   (baseline)")
 
-    config = PerformanceConfig(style=style, control_rate_hz=args.rate)
+    config = PerformanceConfig(style=style, control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
     tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
     source = ArraySource(music.y, sr=fc.sr, play=False, name="demo music")
-    perf = Performance(source, gen, [NullSink()], config=config, tracker=tracker)
+    sinks = [NullSink()]
+    if args.sim:
+        from mdot_live.sinks import BackgroundSink, open_sim_sink
+
+        sinks.append(BackgroundSink(open_sim_sink(rate_hz=args.rate), name="mdot-sim"))
+    perf = Performance(source, gen, sinks, config=config, tracker=tracker)
     report = perf.run()
     print(f"control loop + live run jitter p50 {report.jitter_p50_ms:6.3f} ms  p99 {report.jitter_p99_ms:6.3f} ms   "
           f"ratio p99 {report.jitter_p99_ms / base99:5.2f}x baseline; {report.underruns} underruns in "
-          f"{report.ticks} ticks; {report.dropped_blocks} dropped blocks")
+          f"{report.ticks} ticks; {report.dropped_blocks} dropped blocks"
+          + (f"; simulator took {sinks[1].sent} poses, skipped {sinks[1].skipped}" if args.sim else ""))
 
     truth = music.beat_times_s
     beats = [b for b in report.beats if b.pose_s is not None]

@@ -37,6 +37,7 @@ def main() -> None:
     p.add_argument("--untrained", action="store_true")
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--sim", action="store_true", help="also drive the simulator (on its own thread)")
+    p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
     args = p.parse_args()
 
     from latency import load_generator
@@ -52,13 +53,15 @@ def main() -> None:
     # A long piece with tempo changes every two minutes (120, 126, 112, ... BPM).
     tempi = [(120.0 * k, bpm) for k, bpm in enumerate([120.0, 126.0, 112.0, 124.0, 118.0])]
     music = synth_music(bpm=tempi, meter=4, duration_s=args.duration_s, sr=fc.sr, start_s=0.5)
-    print(f"generator: {label}; {args.duration_s:.0f} s of music in real time; control {args.rate:g} Hz")
+    print(f"generator: {label}; {args.duration_s:.0f} s of music in real time; control {args.rate:g} Hz, "
+          f"priority {args.realtime_priority or 'normal'}; simulator {'on' if args.sim else 'off'}; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
     out = Path(tempfile.mkdtemp(prefix="mdot-soak-"))
     sinks = [Recorder(out / "soak.npz", rate_hz=args.rate)]
     if args.sim:
         sinks.append(BackgroundSink(open_sim_sink(rate_hz=args.rate), name="mdot-sim"))
-    config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate)
+    config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
     tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
     perf = Performance(ArraySource(music.y, sr=fc.sr, play=False, name="soak music"), gen, sinks,
                        config=config, tracker=tracker)

@@ -12,6 +12,7 @@ records the stream time at which the first pose at or past it leaves, for the la
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections import deque
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mdot_live.errors import ConfigError
 from mdot_live.scheduler import Scheduler, ScheduledPose
 
 __all__ = ["ControlLoop", "ControlStats", "MAX_RATE_HZ"]
@@ -55,14 +57,22 @@ class ControlLoop:
         Objects with ``send(rotations (24, 3, 3), root_translation (3,), time_s)``.
     rate_hz : float
         Ticks per second, up to 200 (default 50).
+    realtime_priority : int, optional
+        Run the real-time thread under ``SCHED_FIFO`` at this priority (1-99; Linux, needs root
+        or CAP_SYS_NICE). It sleeps between ticks, so it takes little CPU from anything else; on a
+        loaded machine it keeps the ticks on time. A refusal stops the loop with ConfigError.
     """
 
-    def __init__(self, scheduler: Scheduler, sinks: list, *, rate_hz: float = 50.0) -> None:
+    def __init__(self, scheduler: Scheduler, sinks: list, *, rate_hz: float = 50.0,
+                 realtime_priority: int | None = None) -> None:
         if not 0 < rate_hz <= MAX_RATE_HZ:
             raise ValueError(f"control rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
         self.scheduler = scheduler
         self.sinks = list(sinks)
         self.rate_hz = float(rate_hz)
+        if realtime_priority is not None and not 1 <= realtime_priority <= 99:
+            raise ValueError(f"real-time priority must be 1..99, got {realtime_priority}")
+        self.realtime_priority = realtime_priority
         self.period_s = 1.0 / self.rate_hz
         self.stats = ControlStats()
         self.next_tick = 0
@@ -124,6 +134,12 @@ class ControlLoop:
 
     def _run(self) -> None:
         try:
+            if self.realtime_priority is not None:
+                try:  # pid 0 is the calling thread on Linux
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
+                except (OSError, AttributeError) as exc:
+                    raise ConfigError(f"cannot run the control loop at real-time priority "
+                                      f"{self.realtime_priority} (needs Linux and root or CAP_SYS_NICE): {exc}") from exc
             while not self._stop.is_set():
                 t_stream = self.next_tick * self.period_s
                 deadline = self.start_wall_s + t_stream

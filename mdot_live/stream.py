@@ -56,6 +56,8 @@ class PerformanceConfig:
         How long before a predicted beat the tracker announces it (rounded to feature frames).
     history_s : float
         Feature frames kept for the beat slices.
+    realtime_priority : int or None
+        ``SCHED_FIFO`` priority of the control thread in real time (None: an ordinary thread).
     """
 
     style: str = "auto"
@@ -64,6 +66,7 @@ class PerformanceConfig:
     beat_lock: bool = True
     lead_s: float = 0.12
     history_s: float = 8.0
+    realtime_priority: int | None = None
 
 
 @dataclass
@@ -202,7 +205,8 @@ class Performance:
         start_rot, start_trans = self._start_pose(style_hint if style_hint in generator.styles else None)
         self.scheduler = Scheduler(beat_lock=self.config.beat_lock, idle_root_translation=start_trans,
                                    idle_rotations=start_rot)
-        self.control = ControlLoop(self.scheduler, self.sinks, rate_hz=self.config.control_rate_hz)
+        self.control = ControlLoop(self.scheduler, self.sinks, rate_hz=self.config.control_rate_hz,
+                                   realtime_priority=self.config.realtime_priority)
         self.beats: list[BeatRecord] = []
         self.step_ms: list[float] = []
         self.style: str | None = None

@@ -273,6 +273,8 @@ def test_control_loop_emits_every_tick_up_to_a_time_and_marks_beats():
     assert loop.run_until(0.5) == 0
     with pytest.raises(ValueError, match="200"):
         ControlLoop(sched, [], rate_hz=400.0)
+    with pytest.raises(ValueError, match="1..99"):
+        ControlLoop(sched, [], realtime_priority=0)
 
 
 def test_feature_history_keeps_the_latest_frames_with_their_index(rng):

@@ -38,6 +38,8 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="generator seed")
     p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (up to 200)")
     p.add_argument("--no-beat-lock", action="store_true", help="do not steer the dance's accents onto the beats")
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="P",
+                   help="run the control loop under SCHED_FIFO priority P (1-99; Linux, root or CAP_SYS_NICE)")
     p.add_argument("--duration-s", type=float, default=30.0, help="length of the demo music in seconds")
     p.add_argument("--tempo-bpm", type=float, default=None, help="tempo of the demo music (default: the style's)")
     p.add_argument("--tracker", choices=("net", "onset"), default="net",
@@ -116,8 +118,10 @@ def run(args: argparse.Namespace) -> int:
         elif name == "robot":
             slow.append((name, open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate)))
     sinks += [sink if args.fast else BackgroundSink(sink, name=f"mdot-{name}") for name, sink in slow]
+    if args.realtime_priority is not None and not 1 <= args.realtime_priority <= 99:
+        raise ConfigError(f"--realtime-priority must be 1..99, got {args.realtime_priority}")
     config = PerformanceConfig(style=args.style, seed=args.seed, control_rate_hz=args.rate,
-                               beat_lock=not args.no_beat_lock)
+                               beat_lock=not args.no_beat_lock, realtime_priority=args.realtime_priority)
     status = StatusLine(enabled=not args.quiet)
     fc = gen.feature_config
     tracker = OnlineBeatTracker(fc, activation=args.tracker,
