@@ -32,15 +32,17 @@ def song(tmp_path):
     return path
 
 
-def test_demo_writes_music_and_a_readable_motion(tmp_path):
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--duration-s", "4"]) == 0
-    assert (out / "demo_music.wav").is_file()
-    motion = load_npz(out / "demo_motion.npz")
-    assert motion.num_frames == 100 and motion.fps == 25
-    assert np.isfinite(motion.rotations).all()
-    # the sway must actually move
-    assert np.ptp(motion.root_translation[:, 0]) > 0.05
+def test_demo_is_perform_on_its_defaults_and_renders_a_video(tmp_path, capsys):
+    """``make demo``: demo music, shipped checkpoint, simulator, recording and video (here --fast, 3 s)."""
+    rec = tmp_path / "demo" / "performance.npz"
+    assert main(["demo", "--fast", "--duration-s", "3", "--record", str(rec), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "demo music (cha-cha) -> sim (fast)" in out and "mdot_default.pt" in out
+    motion = load_npz(rec)
+    assert abs(motion.num_frames / motion.fps - 3.0) <= 1 / 50 + 1e-9
+    assert rec.with_suffix(".bvh").is_file() and (tmp_path / "demo" / "performance_music.wav").is_file()
+    video = rec.with_suffix(".mp4")
+    assert video.is_file() and video.stat().st_size > 10_000
 
 
 def perform_args(song, out, *extra):
