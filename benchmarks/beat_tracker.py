@@ -52,8 +52,9 @@ def score(reference_s: np.ndarray, act_s: np.ndarray, emitted_s: np.ndarray | No
     return out
 
 
-def run_ours(y: np.ndarray, config: FeatureConfig, net: BeatActivationNet, block: int) -> tuple[list, float]:
-    tracker = OnlineBeatTracker(config, activation=net)
+def run_ours(y: np.ndarray, config: FeatureConfig, net: BeatActivationNet, block: int,
+             lead_frames: int = 0) -> tuple[list, float]:
+    tracker = OnlineBeatTracker(config, activation=net, lead_frames=lead_frames)
     t0 = time.process_time()
     events = []
     for i in range(0, len(y), block):
@@ -88,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dance", type=int, default=0,
                         help="also score up to N held-out dance songs (first 60 s) against librosa's offline beats")
     parser.add_argument("--block", type=int, default=1024, help="audio block size for our tracker")
+    parser.add_argument("--lead", type=int, default=6,
+                        help="also score ours announcing beats this many frames ahead (the live path's 0.12 s)")
     parser.add_argument("--no-cv", dest="cv", action="store_false", help="score with the shipped net")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
@@ -106,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         shipped = BeatActivationNet.load()
         nets = {f: shipped for f in set(folds.values())}
         ours_name = "ours (shipped net, in-sample)"
-    names = [ours_name] + ([] if args.skip_madmom else ["madmom online"]) + ["librosa offline"]
+    lead_name = f"ours, {args.lead} frames ahead"
+    names = [ours_name] + ([lead_name] if args.lead else []) + ([] if args.skip_madmom else ["madmom online"])
+    names += ["librosa offline"]
     rows: dict[str, list[dict]] = {n: [] for n in names}
     cpu = dict.fromkeys(names, 0.0)
     audio_s = 0.0
@@ -118,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         cpu[ours_name] += t
         act = np.array([max(e.time_s, e.emitted_s) for e in events])
         rows[ours_name].append(score(ref, act, np.array([e.emitted_s for e in events])))
+        if args.lead:
+            events, t = run_ours(y, config, nets[folds[clip.stem]], args.block, lead_frames=args.lead)
+            cpu[lead_name] += t
+            act = np.array([max(e.time_s, e.emitted_s) for e in events])
+            rows[lead_name].append(score(ref, act, np.array([e.emitted_s for e in events])))
         if not args.skip_madmom:
             y44 = load_audio(clip, sr=44100)
             t0 = time.process_time()
