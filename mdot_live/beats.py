@@ -32,6 +32,7 @@ References
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -229,7 +230,6 @@ class _TempoPhaseFilter:
         self.n_states = n
         self.position = np.concatenate([np.arange(s) for s in sizes])
         self.interval_of = np.repeat(sizes, sizes)
-        self.to_go = self.interval_of - self.position  # frames until the next beat state
         # Beat membership of each position: the first T/λ_obs positions (fractional at the edge),
         # so every tempo has the same share of beat states and none is favoured in quiet passages.
         self.beat_weight = np.clip(self.interval_of / observation_lambda - self.position, 0.0, 1.0)
@@ -410,7 +410,7 @@ class OnlineBeatTracker:
             self.feature_config = FeatureConfig()
         self.fps = float(onset_fps) if onset_fps is not None else self.feature_config.fps
         if isinstance(activation, BeatActivationNet):
-            self._net = activation
+            self._net = copy.copy(activation)  # own streaming state, shared weights
         elif activation == "net" and onset_fps is None:
             self._net = BeatActivationNet.load()
         elif activation == "onset":
@@ -539,12 +539,12 @@ class OnlineBeatTracker:
             chroma = None
         events = []
         for i in range(len(act)):
-            ev = self._step(act[i], onset[i], bool(silent[i]), None if chroma is None else chroma[i])
+            ev = self._step(act[i], bool(silent[i]), None if chroma is None else chroma[i])
             if ev is not None:
                 events.append(ev)
         return events
 
-    def _step(self, a: float, onset: float, silent: bool, chroma: np.ndarray | None) -> BeatEvent | None:
+    def _step(self, a: float, silent: bool, chroma: np.ndarray | None) -> BeatEvent | None:
         k = self.n_frames
         self.n_frames += 1
         self._act_hist = np.roll(self._act_hist, -1)

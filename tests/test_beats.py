@@ -38,11 +38,6 @@ def _f_after(reference_s: np.ndarray, events: list[BeatEvent], start_s: float = 
     return mir_eval.beat.f_measure(reference_s[reference_s >= start_s], est[est >= start_s - window])
 
 
-@pytest.fixture(scope="module")
-def tracker_net() -> BeatActivationNet:
-    return BeatActivationNet.load()
-
-
 @pytest.mark.parametrize("bpm", [60.0, 90.0, 128.0, 160.0, 200.0])
 @pytest.mark.parametrize("meter", [3, 4])
 def test_click_tracks(bpm, meter):
@@ -245,3 +240,23 @@ def test_madmom_backend_on_clicks():
     y = click_track(beat_times_s=beats, duration_s=10.0, sr=44100)
     events = madmom_online_beats(y=y, sr=44100)
     assert _f_after(beats, events, start_s=5.0) > 0.9
+
+
+def test_training_is_reproducible(rng):
+    """Same data and seed give the same weights (one thread), and the result loads as a tracker net."""
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "training"))
+    from train_beat_net import train
+
+    torch.set_num_threads(1)
+    config = FeatureConfig()
+    music = synth_music(bpm=120.0, duration_s=12.0, sr=SR, seed=1)
+    frames, _ = extract_features(y=music.y, sr=SR, config=config)
+    items = [{"name": "a", "source": "synth", "fold": -1, "frames": frames, "beats_s": music.beat_times_s}]
+    a = train(items, config, steps=3, hidden=8, seed=0, crop=200, batch=2, verbose=False)
+    b = train(items, config, steps=3, hidden=8, seed=0, crop=200, batch=2, verbose=False)
+    for k in BeatActivationNet.KEYS:
+        np.testing.assert_array_equal(a[k], b[k])
+    net = BeatActivationNet(a)
+    assert net.push(frames[:20]).shape == (20,)
