@@ -275,9 +275,9 @@ class Scheduler:
 
     def _find_accent(self, centre: int, *, lead_beats: float) -> float | None:
         """Phase of the slowest key interval (a strict local minimum of the speed) within
-        ``lock_window_beats`` of ``centre`` and sustainable at the announcement lead
-        ``lead_beats``; None when there is none or the window's poses have not all arrived
-        (lock held)."""
+        ``lock_window_beats`` of ``centre``; None when there is none, when it is too late to be
+        sustained at the announcement lead ``lead_beats``, or when the window's poses have not
+        all arrived (lock held)."""
         speed = self._kf_speed
         w = self.lock_window_beats
         if len(speed) < 3 or self._kf_phase[-1] < centre + w + 1.0 / POSES_PER_BEAT:
@@ -290,10 +290,12 @@ class Scheduler:
         # A minimum may be shared by two equal intervals (symmetric motion): ties on the right.
         inner[1:-1] = ((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])
                        & np.isfinite(speed[:-2]) & np.isfinite(speed[2:]))
-        cand = np.flatnonzero(inner & (mid >= centre - w) & (mid <= min(centre + w, hi)))
+        cand = np.flatnonzero(inner & (mid >= centre - w) & (mid <= centre + w))
         if cand.size == 0:
             return None
         m = cand[np.argmin(speed[cand])]
+        if mid[m] > hi:
+            return None  # the accent is too late to aim at; a lesser one elsewhere would be worse
         s0, s1, s2 = speed[m - 1], speed[m], speed[m + 1]
         curv = s0 - 2 * s1 + s2
         shift = 0.5 * (s0 - s2) / curv if curv > 1e-12 else 0.0  # vertex of the parabola
