@@ -240,3 +240,29 @@ def test_paper_rows_and_swapped_music():
     swapped = E.swapped_music(seqs)
     assert swapped[1].music.shape == seqs[1].music.shape and np.all(swapped[1].music == 1)
     np.testing.assert_array_equal(swapped[0].beats_s, seqs[0].beats_s)
+
+
+def test_raw_ground_truth_is_prepared_once_then_read_from_its_cache(tmp_path):
+    import librosa
+
+    from training.dataset import write_sequence
+    from training.ik import synthesize_points
+
+    beats = beats_for("rumba", 9.0)
+    motion = dance_on_beats(beats, "rumba")
+    sr = 22050
+    audio = librosa.clicks(times=np.arange(0.2, 10.0, 0.5), sr=sr, length=10 * sr)
+    write_sequence(tmp_path / "data" / "DANCE_R_1", synthesize_points(motion.rotations, motion.root_translation),
+                   start_frame=5, audio=audio, audio_sr=sr)
+    logs: list[str] = []
+    first = E.raw_test_sequences(tmp_path / "data", ["DANCE_R_1"], tmp_path / "raw", log=logs.append)
+    assert len(logs) == 1 and "DANCE_R_1" in logs[0]
+    assert [s.name for s in first] == ["DANCE_R_1"] and not first[0].retimed
+    assert first[0].num_frames == motion.num_frames
+    again = E.raw_test_sequences(tmp_path / "data", ["DANCE_R_1"], tmp_path / "raw", log=logs.append)
+    assert len(logs) == 1  # current: not prepared again
+    np.testing.assert_array_equal(again[0].rotations, first[0].rotations)
+    from mdot_live.errors import DataError
+
+    with pytest.raises(DataError, match="DANCE_W_9"):
+        E.raw_test_sequences(tmp_path / "data", ["DANCE_W_9"], tmp_path / "raw")
