@@ -239,9 +239,12 @@ def _pool_features(dances: Sequence[Dance], styles: Sequence[str], n: int, rng: 
     return f
 
 
-def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random.Generator) -> dict[str, dict[str, float]]:
+def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random.Generator,
+                 pooled_styles: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
+    """FID, FID_k, FID_g per style and over ``pooled_styles`` (default: every common style)."""
     res: dict[str, dict[str, float]] = {}
     common = [s for s in gen.deep if s in ref.deep]
+    pooled = [s for s in common if pooled_styles is None or s in pooled_styles]
     for name, g_all, r_all, standardise in (("fid", gen.deep, ref.deep, False),
                                             ("fid_k", gen.kinetic, ref.kinetic, True),
                                             ("fid_g", gen.geometric, ref.geometric, True)):
@@ -253,8 +256,9 @@ def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random
                 k = min(cfg.n_fid_clips, len(g_all[s]), len(r_all[s]))
                 g = g_all[s][rng.choice(len(g_all[s]), k, replace=False)]
                 r = r_all[s][rng.choice(len(r_all[s]), k, replace=False)]
-                gs.append(g)
-                rs.append(r)
+                if s in pooled:
+                    gs.append(g)
+                    rs.append(r)
                 if standardise:
                     r, g = M.standardize(r, g)
                 per_trial[s].append(M.frechet_distance(r, g))
@@ -428,7 +432,8 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
             res.update(_beat_metrics(dances, cfg))
         feats = ref_self if name == "Ground truth (train split)" else _pool_features(
             dances, _styles_of(dances), n_pool, rng, classifier)
-        res.update(_fid_metrics(feats, ref_feats, cfg, rng))
+        own_styles = {d.style for d in dances if not d.cross_style}
+        res.update(_fid_metrics(feats, ref_feats, cfg, rng, pooled_styles=own_styles))
         if name != "Ground truth (train split)":
             res.update(_spread_metrics(dances, classifier, cfg, rng, multimodal=is_gen))
         res.update(_physical_metrics(dances, data_speed, data_accel))
@@ -871,7 +876,7 @@ PROTOCOL_NOTES = f"""## Protocol
   windows); multimodality: 5 dances (seeds) for the same music window; mean pairwise feature distance,
   20 trials. The paper's numbers come from AGCN features, so only orderings compare.
 - A style with no test song is generated on every test song (its per-style entries use those dances;
-  "all" columns use only dances in the song's own style).
+  "all" columns, the pooled FIDs included, use only dances in the song's own style).
 """
 
 
