@@ -521,15 +521,15 @@ def _bar_charts(results: dict, out_dir: Path, prefix: str = "") -> list[Path]:
         have = [m for m in methods if any(_get(results[m], metric, s) is not None for s in cols)]
         if not cols or not have:
             continue
-        fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(cols), 3.6), dpi=110)
+        fig, ax = plt.subplots(figsize=(4.0 + 1.3 * len(cols), 3.6), dpi=110)
         width = 0.8 / len(have)
         for i, m in enumerate(have):
             vals = [_get(results[m], metric, s) for s in cols]
             errs = [_get(results[m], metric + "_std", s) for s in cols]
             ys = [np.nan if v is None else v for v in vals]
-            es = [0 if e is None else e for e in errs]
+            es = None if all(e is None for e in errs) else [0 if e is None else e for e in errs]
             ax.bar(np.arange(len(cols)) + (i - (len(have) - 1) / 2) * width, ys, width, yerr=es, label=m,
-                   capsize=2)
+                   capsize=2 if es else 0)
         if metric == "beat_matching":
             for j, s in enumerate(cols):
                 ch = [_get(results[m], "beat_matching_chance", s) for m in have]
@@ -539,7 +539,7 @@ def _bar_charts(results: dict, out_dir: Path, prefix: str = "") -> list[Path]:
         ax.set_xticks(np.arange(len(cols)), cols)
         ax.set_title(f"{prefix}{metric}" + (" (dashed: chance)" if metric == "beat_matching" else ""))
         ax.axhline(0, color="k", lw=0.5)
-        ax.legend(fontsize=6, loc="best")
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
         fig.tight_layout()
         path = out_dir / f"{prefix}bar_{metric}.png"
         fig.savefig(path)
