@@ -5,7 +5,7 @@
 The virtual bus and pybullet run in their own process (``mdot sim-bus --profile op3 --pybullet``,
 free-standing, real time); this process streams retargeted dataset dances at 50 Hz through
 ``robot.sink.RobotSink`` (plain dynamixel-sdk ``PortHandler`` on the pty path). The error is the
-present position read back over the bus (GroupSyncRead, every 5th tick) minus the goal sent one
+present position read back over the bus (GroupSyncRead of the state block, every 10th tick) minus the goal sent one
 tick before, RMS over joints and reads. Also prints the late ticks and the bus counters, and as a
 baseline the same error measured in-process (SimSink) on the same dances in the same run.
 """
@@ -42,7 +42,7 @@ def pty_run(dance: Path, seconds: float, mode: str) -> dict:
             d, prev, t0 = sink.driver, None, time.monotonic()
             for k, rot in enumerate(poses):
                 cmd = sink.send(rot, None, k / 50.0)
-                if d._tick % d.state_every == 0 and prev is not None:
+                if d._tick % (2 * d.state_every) == 0 and prev is not None:   # ticks that read positions
                     errors.append(d.state.position_rad - prev)
                 prev = cmd
                 wait = t0 + (k + 1) / 50.0 - time.monotonic()

@@ -28,6 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--per-style", type=int, default=None, help="at most this many dances per style")
     ap.add_argument("--profile", default="op3")
     ap.add_argument("--reverse", action="store_true", help="play the dances in reverse order")
+    ap.add_argument("--only", default=None, help="comma-separated dance names (e.g. DANCE_W_1,DANCE_C_2)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
 
@@ -42,6 +43,9 @@ def main(argv=None) -> int:
         for f in files:
             by_style[f.stem.split("_")[1]].append(f)
         files = [f for fs in by_style.values() for f in fs[: args.per_style]]
+    if args.only:
+        keep = set(args.only.split(","))
+        files = [f for f in files if f.stem in keep]
     if args.reverse:
         files = files[::-1]
     results = []

@@ -267,12 +267,18 @@ class DynamixelDriver:
                 self._write(s.id, Reg.OPERATING_MODE, 3)                  # position control
                 self._write(s.id, Reg.MIN_POSITION_LIMIT, lo)
                 self._write(s.id, Reg.MAX_POSITION_LIMIT, hi)
-                self._write(s.id, Reg.PROFILE_VELOCITY, max(1, round(s.velocity_limit_dps / XM_VELOCITY_UNIT_DPS)))
+                self._write(s.id, Reg.PROFILE_VELOCITY, max(1, round(self._servo_speed_dps(s) / XM_VELOCITY_UNIT_DPS)))
                 self._write(s.id, Reg.PROFILE_ACCELERATION, max(1, round(4000.0 / XM_ACCEL_UNIT_DPS2)))
             else:
                 self._write(s.id, Reg.CW_ANGLE_LIMIT, lo)
                 self._write(s.id, Reg.CCW_ANGLE_LIMIT, hi)
-                self._write(s.id, Reg.MOVING_SPEED, min(1023, max(1, round(s.velocity_limit_dps / AX_SPEED_UNIT_DPS))))
+                self._write(s.id, Reg.MOVING_SPEED, min(1023, max(1, round(self._servo_speed_dps(s) / AX_SPEED_UNIT_DPS))))
+
+    @staticmethod
+    def _servo_speed_dps(s) -> float:
+        """The servo's own speed cap: 15 % above the velocity limit the write path enforces
+        (so jitter in the tick timing never leaves the servo behind), at most its no-load speed."""
+        return min(s.model.max_speed_dps, 1.15 * s.velocity_limit_dps)
 
     def start(self, *, ease_to: np.ndarray | None = None) -> None:
         """Read where the servos are, torque on, and (optionally) ease to ``ease_to``."""

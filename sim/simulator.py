@@ -3,8 +3,8 @@
 - The URDF on a plane, fixed-base or free-standing, 240 Hz physics (pybullet DIRECT unless
   ``gui``).
 - Servo model per joint: the goal from the bus's Goal Position register is followed by a
-  trajectory limited to the servo's speed (Profile Velocity / Moving Speed, capped by the
-  profile's velocity limit), tracked by pybullet's position motor with servo-like gains and the
+  trajectory limited to the servo's speed (Profile Velocity / Moving Speed, at most the model's
+  no-load speed; 0 means that speed), tracked by pybullet's position motor with servo-like gains and the
   model's stall torque. Torque off makes the joint limp (a little friction).
 - After each step the present position, velocity, current (or load) and temperature go back
   into the servos' control tables, so whatever reads the bus sees the simulated robot.
@@ -96,6 +96,7 @@ class Simulator:
         self._prof_idx = [self.joint_index[j] for j in profile.joint_names]
         self._other_idx = [self.joint_index[j] for j in self.all_joints if j not in set(profile.joint_names)]
         self.max_force = np.array([STALL_TORQUE_NM.get(s.model.name, 2.0) for s in profile.servos])
+        self.model_max_rad_s = np.radians([s.model.max_speed_dps for s in profile.servos])
         self.vmax = profile.velocity_limit_rad_s
         self._adjacent = self._neighbour_pairs()
         self._contacts_now: set = set()
@@ -187,7 +188,7 @@ class Simulator:
         self.torque = np.array(torque)
         self._pin(self.hold_when_limp and not self.torque.any())
         sp = np.radians(np.array(speed, float))
-        self.vmax = np.where(sp > 0, np.minimum(sp, self.profile.velocity_limit_rad_s), self.profile.velocity_limit_rad_s)
+        self.vmax = np.where(sp > 0, np.minimum(sp, self.model_max_rad_s), self.model_max_rad_s)
 
     def _write_bus(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
         if self.bus is None:

@@ -130,12 +130,12 @@ def test_unmodified_driver_over_a_pty_tracks_the_simulator():
             d, prev, t0 = sink.driver, None, time.monotonic()
             for k, rot in enumerate(poses):
                 cmd = sink.send(rot, None, k / 50.0)
-                if d._tick % d.state_every == 0 and prev is not None:
+                if d._tick % (2 * d.state_every) == 0 and prev is not None:   # ticks that read positions
                     errors.append(d.state.position_rad - prev)   # simulated, one tick after the command
                 prev = cmd
                 time.sleep(max(0.0, t0 + (k + 1) / 50.0 - time.monotonic()))
         rms = math.degrees(math.sqrt(np.mean(np.square(errors))))
-        assert len(errors) >= 30 and rms < 3.0, rms
+        assert len(errors) >= 15 and rms < 3.0, rms
     finally:
         proc.terminate()
         proc.wait(timeout=10)
