@@ -13,6 +13,7 @@ excerpt with the fold network that never saw it (``mdot_live/assets/beat_net_fol
 Usage::
 
     python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--block 1024]
+                                      [--lead 6] [--fold-dir DIR] [--no-cv]
 """
 
 from __future__ import annotations
@@ -91,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--block", type=int, default=1024, help="audio block size for our tracker")
     parser.add_argument("--lead", type=int, default=6,
                         help="also score ours announcing beats this many frames ahead (the live path's 0.12 s)")
+    parser.add_argument("--fold-dir", type=Path, default=ASSET_DIR,
+                        help="folder of beat_net_fold{0,1}.npz (e.g. from train_beat_net.py --only folds --out-dir)")
     parser.add_argument("--no-cv", dest="cv", action="store_false", help="score with the shipped net")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
@@ -103,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     config = FeatureConfig()
     folds = fold_of(clips)
     if args.cv:
-        nets = {f: BeatActivationNet.load(ASSET_DIR / f"beat_net_fold{f}.npz") for f in set(folds.values())}
+        nets = {f: BeatActivationNet.load(args.fold_dir / f"beat_net_fold{f}.npz") for f in set(folds.values())}
         ours_name = "ours (held-out fold net)"
     else:
         shipped = BeatActivationNet.load()
