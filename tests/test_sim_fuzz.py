@@ -56,7 +56,7 @@ def test_every_mutated_packet_is_counted(pkt, data):
     assert _answered_ping(bus, 2.0)
 
 
-@FUZZ
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(min_size=1, max_size=40))
 def test_driver_survives_garbage_replies(garbage):
     profile = load_profile("op3")
