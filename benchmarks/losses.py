@@ -122,7 +122,7 @@ def training_step_ms(repeats: int) -> tuple[float, int]:
     from mdot_live.paths import CONFIG_DIR
 
     cfg = load_train_config(CONFIG_DIR / "train" / "mdot.yaml")
-    segs = synthetic_segments(n_sequences=8, n_beats=80, styles=("waltz", "tango", "cha-cha", "rumba"))
+    segs = synthetic_segments(n_sequences=8, n_beats=200, styles=("waltz", "tango", "cha-cha", "rumba"))
     data = build_window_data(segs, beats_per_sample=cfg.beats_per_sample, context_beats=cfg.context_beats)
     trainer = Trainer(cfg, data)
     times = []

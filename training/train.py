@@ -70,7 +70,7 @@ class TrainConfig:
     warmup_steps: int = 0               # linear learning-rate warm-up of both optimisers
     n_gen: int = 10
     # objectives
-    eps: float = 0.1                    # relative to the mean data-data cost (training.losses)
+    eps: float = 0.01                   # relative to the mean data-data cost (training.losses)
     eps_gw: float = 0.01                # relative: GW runs on mean-normalised cost matrices
     sinkhorn_iters: int = 30
     gw_projections: int = 20
@@ -604,8 +604,9 @@ def train(cfg: TrainConfig, *, segments: Sequence | None = None, resume: str | P
                          round(time.perf_counter() - t0, 2)])
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(epoch=trainer.epoch, ot=_mean(sums["ot"]), gw=_mean(sums["gw"]),
-                                loss=_mean(sums["loss"]), refresh=False)
+                if sums["loss"]:  # the epoch's first step may be an f-step: keep the last postfix
+                    bar.set_postfix(epoch=trainer.epoch, ot=_mean(sums["ot"]), gw=_mean(sums["gw"]),
+                                    loss=_mean(sums["loss"]), refresh=False)
         if rank == 0 and rows:
             with open(log_path, "a", newline="") as fh:
                 csv.writer(fh).writerows(rows)

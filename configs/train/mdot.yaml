@@ -13,7 +13,7 @@ optimizer: rmsprop
 lr: 0.001
 warmup_steps: 100          # CHANGED (added): linear warm-up; plain RMSprop at 1e-3 blew the root translation up in 3 steps
 n_gen: 10
-eps: 0.1                   # CHANGED meaning: relative to the mean data-data cost (costs are in the hundreds)
+eps: 0.01                  # CHANGED meaning: relative to the mean data-data cost (costs are in the hundreds); 0.1 relative let the generator game eq. 8
 eps_gw: 0.01               # CHANGED: paper 0.5 on raw costs; here relative to mean-normalised costs
 sinkhorn_iters: 30         # L
 gw_projections: 20         # M

@@ -12,7 +12,7 @@ optimizer: rmsprop
 lr: 0.001
 warmup_steps: 100
 n_gen: 10
-eps: 0.1
+eps: 0.01
 sinkhorn_iters: 30
 gw_weight: 0.0
 translation_weight: 10.0
