@@ -44,6 +44,7 @@ __all__ = [
     "OTTerms",
 ]
 
+_CHUNK = 24  # rotations per chunk (one frame of 24 joints)
 _SIN_FLOOR = 1e-4  # d(theta^2)/d(cos) = -2 theta / sin(theta): bounded by 2 pi / 1e-4 near theta = pi
 
 
@@ -54,35 +55,50 @@ class _SquaredGeodesicTrace(torch.autograd.Function):
 
     ``a`` is ``(P, m, 9)`` and ``b`` ``(P, n, 9)``: P rotations per sample, flattened. The traces
     of all pairs are one batched matmul; the backward is two more, using the derivative
-    ``d(theta^2)/d(tr) = -theta / sin(theta)`` saved from the forward.
+    ``d(theta^2)/d(tr) = -theta / sin(theta)`` saved from the forward. Rotations are processed in
+    chunks of ``_CHUNK`` so the ``(chunk, m, n)`` temporaries stay in cache.
     """
 
     @staticmethod
     def forward(ctx, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:  # noqa: D401
-        trace = torch.bmm(a, b.transpose(1, 2))  # (P, m, n)
-        cos = ((trace - 1.0) * 0.5).clamp_(-1.0, 1.0)
-        theta = torch.acos(cos)
-        sin = torch.sqrt((1.0 - cos * cos).clamp_min_(_SIN_FLOOR * _SIN_FLOOR))
-        out = (theta * theta).sum(0)
-        # d(theta^2)/d(trace) = 2 theta * (-1 / sin) * 1/2; -> -1 as theta -> 0.
-        small = theta < 1e-3
-        deriv = torch.where(small, -torch.ones_like(theta), -theta / sin)
+        p, m, n = a.shape[0], a.shape[1], b.shape[1]
+        out = a.new_zeros(m, n)
+        deriv = a.new_empty(p, m, n)
+        bt = b.transpose(1, 2)
+        for lo in range(0, p, _CHUNK):
+            hi = min(p, lo + _CHUNK)
+            cos = torch.bmm(a[lo:hi], bt[lo:hi]).sub_(1.0).mul_(0.5).clamp_(-1.0, 1.0)
+            theta = torch.acos(cos)
+            out += (theta * theta).sum(0)
+            # d(theta^2)/d(trace) = 2 theta * (-1 / sin) * 1/2; theta/sin -> 1 as theta -> 0 (and the
+            # tangent part of d(trace)/dR vanishes there, so the floor on sin costs nothing).
+            sin = cos.square_().neg_().add_(1.0).clamp_min_(_SIN_FLOOR * _SIN_FLOOR).sqrt_()
+            torch.div(theta, sin, out=deriv[lo:hi])
+        deriv.neg_()
         ctx.save_for_backward(a, b, deriv)
         return out
 
     @staticmethod
     def backward(ctx, grad_out: torch.Tensor):
         a, b, deriv = ctx.saved_tensors
-        w = deriv * grad_out.unsqueeze(0)  # (P, m, n)
-        grad_a = torch.bmm(w, b) if ctx.needs_input_grad[0] else None
-        grad_b = torch.bmm(w.transpose(1, 2), a) if ctx.needs_input_grad[1] else None
+        need_a, need_b = ctx.needs_input_grad[:2]
+        grad_a = torch.empty_like(a) if need_a else None
+        grad_b = torch.empty_like(b) if need_b else None
+        g = grad_out.unsqueeze(0)
+        for lo in range(0, a.shape[0], _CHUNK):
+            hi = min(a.shape[0], lo + _CHUNK)
+            w = deriv[lo:hi] * g  # (chunk, m, n)
+            if need_a:
+                torch.bmm(w, b[lo:hi], out=grad_a[lo:hi])
+            if need_b:
+                torch.bmm(w.transpose(1, 2), a[lo:hi], out=grad_b[lo:hi])
         return grad_a, grad_b
 
 
 def _flatten_rotations(rot: torch.Tensor) -> torch.Tensor:
     """``(m, ..., 3, 3)`` -> ``(P, m, 9)`` with P the number of rotations per sample."""
     m = rot.shape[0]
-    return rot.reshape(m, -1, 9).transpose(0, 1)
+    return rot.reshape(m, -1, 9).transpose(0, 1).contiguous()
 
 
 def _skew_pairs(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
