@@ -139,6 +139,11 @@ def test_dance_to_audio_and_cli(gen_path, tmp_path):
     back = load_npz(out)
     assert back.num_frames == motion.num_frames
     np.testing.assert_allclose(back.root_translation, motion.root_translation, atol=1e-5)
+    bvh = tmp_path / "dance.bvh"
+    assert cli_main(["generate", "--audio", str(song), "--style", "cha-cha", "--checkpoint", str(gen_path),
+                     "--out", str(bvh)]) == 0
+    text = bvh.read_text()
+    assert text.startswith("HIERARCHY") and f"Frames: {motion.num_frames}" in text
     assert cli_main(["generate", "--audio", str(song), "--checkpoint", str(gen_path), "--out",
                      str(tmp_path / "x.gif")]) == 1  # unknown format: a clear error, exit code 1
     assert cli_main(["generate", "--audio", str(tmp_path / "none.wav"), "--checkpoint", str(gen_path), "--out",

@@ -34,14 +34,18 @@ def run(args) -> int:
 
     gen = Generator.load(args.checkpoint)
     motion, beats = dance_to_audio(args.audio, generator=gen, style=args.style, seed=args.seed)
-    write_motion(args.out, motion, audio=args.audio)
+    write_motion(args.out, motion, audio=args.audio, offsets=gen.rest_offsets)
     print(f"{args.out}: {motion.num_frames} frames ({motion.duration_s:.1f} s, {len(beats)} beats, "
           f"style {args.style}, seed {args.seed})")
     return 0
 
 
-def write_motion(path: Path, motion, *, audio: Path | None = None) -> Path:
-    """Write ``motion`` by the file's suffix: ``.npz``, ``.bvh`` (mdot_live.bvh), ``.mp4`` (mdot_live.render)."""
+def write_motion(path: Path, motion, *, audio: Path | None = None, offsets=None) -> Path:
+    """Write ``motion`` by the file's suffix: ``.npz``, ``.bvh`` (mdot_live.bvh), ``.mp4`` (mdot_live.render).
+
+    ``audio`` is muxed into an ``.mp4``; ``offsets`` (24, 3) is the rest skeleton of a ``.bvh``
+    (the generator checkpoint's; the canonical one when omitted).
+    """
     from mdot_live.errors import ConfigError
 
     suffix = path.suffix.lower()
@@ -53,12 +57,12 @@ def write_motion(path: Path, motion, *, audio: Path | None = None) -> Path:
         if suffix == ".bvh":
             from mdot_live.bvh import save_bvh
 
-            save_bvh(path, motion)
+            save_bvh(path, motion, offsets=offsets)
             return path
         if suffix == ".mp4":
             from mdot_live.render import render_motions
 
-            render_motions(path, [motion], audio=audio)
+            render_motions(path, [motion], [f"MDOT-Net, {motion.meta.get('style', '')}"], audio_path=audio)
             return path
     except ImportError as exc:
         raise ConfigError(f"{path}: {suffix} export is not available in this build ({exc})") from exc
