@@ -91,6 +91,8 @@ def main() -> None:
     print(f"resident memory: {base:.1f} MiB at 1 min, max {after_first.max() if after_first.size else float('nan'):.1f}"
           f" MiB after, end {m[-1] if m.size else float('nan'):.1f} MiB; growth after the first minute "
           f"{growth:.2f} MiB (limit 10)")
+    minutes = [f"{m[np.searchsorted(t, 60.0 * k)]:.1f}" for k in range(1, int(t[-1] // 60) + 1)] if m.size else []
+    print(f"resident memory at each minute (MiB): {', '.join(minutes)}")
     print(f"beats danced {len(report.beats)}; recording {out / 'soak.npz'}")
     if args.sim:
         bg = sinks[1]

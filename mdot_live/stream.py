@@ -32,7 +32,7 @@ from mdot_live.errors import AudioError, ConfigError
 from mdot_live.scheduler import Scheduler
 
 __all__ = ["BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
-           "STYLE_DECISION_BEATS", "limit_malloc_arenas"]
+           "STYLE_DECISION_BEATS"]
 
 STYLE_DECISION_BEATS = 8
 """With ``style="auto"``, beats the tracker gets to guess the meter before 4/4 is assumed."""
@@ -131,27 +131,6 @@ class PerformanceReport:
             truth = np.asarray(beat_times_s, dtype=np.float64)
             ref = truth[np.abs(pred[:, None] - truth[None, :]).argmin(axis=1)]
         return (pose - ref) * 1e3
-
-
-M_ARENA_MAX = -8  # glibc mallopt parameter
-
-
-def limit_malloc_arenas(n: int = 2) -> bool:
-    """Cap glibc's per-thread heap arenas at ``n`` (returns whether it applied).
-
-    Each thread that allocates gets its own arena by default, and with the simulator's thread the
-    process's resident memory grew by 48 MiB over a 10-minute soak (0.6 MiB over 4 minutes with
-    two arenas). Other C libraries have no such arenas and need nothing.
-    """
-    import ctypes
-
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:  # not glibc (musl, ...): no per-thread arenas to cap
-        return False
-    return bool(libc.mallopt(M_ARENA_MAX, int(n)))
 
 
 class FeatureHistory:
@@ -343,8 +322,6 @@ class Performance:
         switch = sys.getswitchinterval()
         interrupted = False
         samples = 0
-        if realtime:
-            limit_malloc_arenas()  # before the control, sink and audio threads allocate
         with ExitStack() as stack:
             for sink in self.sinks:
                 if hasattr(sink, "__enter__"):
