@@ -7,16 +7,13 @@ BIN    := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test setup sysdeps bench clean
+.PHONY: demo test setup sysdeps clean
 
 demo: setup
 	$(BIN)/mdot demo
 
 test: setup
 	$(BIN)/python -m pytest -q
-
-bench: setup
-	$(BIN)/python -m benchmarks
 
 setup: sysdeps $(STAMP)
 
