@@ -349,18 +349,20 @@ class DynamixelDriver:
         self._rr += 0 if strict else 1
         return all([self._read_one_p1(i) for i in ids])
 
+    def _sync_read_retried(self, group) -> bool:
+        """One GroupSyncRead transaction, retried up to ``self.retries`` times (each retry counted)."""
+        for _ in range(1 + self.retries):
+            res = self._call(group.txRxPacket)
+            if res is not None and self._result(res):
+                return True
+            self.counters.retries += 1
+        return False
+
     def _read_state_p2(self, part: str = "all") -> bool:
         m = self.profile.servos[0].model
         self.counters.reads += 1
         if part in ("all", "state"):
-            ok = False
-            for _ in range(1 + self.retries):
-                res = self._call(self._sync_state.txRxPacket)
-                if res is not None and self._result(res):
-                    ok = True
-                    break
-                self.counters.retries += 1
-            if not ok:
+            if not self._sync_read_retried(self._sync_state):
                 return False
             cur_a, pos_a, tmp_a = (m[r].address for r in (Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION,
                                                           Reg.PRESENT_TEMPERATURE))
@@ -371,14 +373,7 @@ class DynamixelDriver:
                 self.state.current_or_load[i] = cur - (1 << 16) if cur >= 1 << 15 else cur
                 self.state.temperature_c[i] = self._sync_state.getData(s.id, tmp_a, 1)
         if part in ("all", "hardware"):
-            ok = False
-            for _ in range(1 + self.retries):
-                res = self._call(self._sync_hw.txRxPacket)
-                if res is not None and self._result(res):
-                    ok = True
-                    break
-                self.counters.retries += 1
-            if not ok:
+            if not self._sync_read_retried(self._sync_hw):
                 return False
             hw_a = m[Reg.HARDWARE_ERROR_STATUS].address
             for i, s in enumerate(self.profile.servos):
