@@ -176,3 +176,24 @@ def test_gw_smaller_for_matching_structure():
     unrelated = L.gw_loss(c, torch.cdist(torch.randn(40, 2, generator=gen), torch.randn(40, 2, generator=gen), p=1.0),
                           eps=0.01, n_outer=20, n_iter=30)
     assert float(matched) < 0.6 * float(unrelated)
+
+
+def test_velocity_cost_sees_the_order_of_poses():
+    gen = torch.Generator().manual_seed(5)
+    rot, trans = _beats(gen, 6, frames=12, spread=0.3)
+    rev_rot, rev_trans = rot.flip(1), trans.flip(1)
+    perm = torch.randperm(12, generator=gen)
+    shuf_rot, shuf_trans = rot[:, perm], trans[:, perm]
+    plain = L.dance_cost_matrix(rot, trans, shuf_rot, shuf_trans, translation_weight=1.0)
+    with_v = L.dance_cost_matrix(rot, trans, shuf_rot, shuf_trans, translation_weight=1.0, velocity_weight=2.0)
+    step_a, step_b = L.frame_steps(rot, trans), L.frame_steps(shuf_rot, shuf_trans)
+    expected_v = L.dance_cost_matrix(*step_a, *step_b, translation_weight=1.0)
+    torch.testing.assert_close(with_v, plain + 2.0 * expected_v)
+    # a dance against itself costs nothing, with or without the step term
+    self_cost = L.dance_cost_matrix(rot, trans, rot, trans, translation_weight=1.0, velocity_weight=2.0).diagonal()
+    assert float(self_cost.abs().max()) < 1e-2
+    # shuffling the frames keeps the pose set but not the motion: the step term grows
+    assert float(expected_v.diagonal().min()) > 1.0
+    # the steps of a time-reversed dance are the inverse rotations in reverse order
+    rev_steps = L.frame_steps(rev_rot, rev_trans)[0]
+    torch.testing.assert_close(rev_steps, step_a[0].flip(1).transpose(-1, -2), atol=1e-5, rtol=0)

@@ -132,12 +132,13 @@ def test_config_errors(tmp_path):
         load_train_config(tmp_path / "missing.yaml")
 
 
-@pytest.mark.parametrize("name", ["mdot", "no_gw", "lstm_l2", "wgan"])
-def test_shipped_configs_load(name):
+@pytest.mark.parametrize("name,epochs", [("mdot", 150), ("no_gw", 150), ("lstm_l2", 150), ("wgan", 150),
+                                         ("mdot_v2", 100), ("no_gw_v2", 100)])
+def test_shipped_configs_load(name, epochs):
     from mdot_live.paths import CONFIG_DIR
 
     cfg = load_train_config(CONFIG_DIR / "train" / f"{name}.yaml")
-    assert cfg.batch_size == 128 and cfg.epochs == 150
+    assert cfg.batch_size == 128 and cfg.epochs == epochs
 
 
 def _free_port() -> int:
@@ -182,3 +183,26 @@ def test_ddp_two_processes_match_one(tmp_path):
     # ... and the same weights, up to RMSprop's sign-of-noise steps on parameters without gradient
     for k in w1.weights:
         torch.testing.assert_close(w2.weights[k], w1.weights[k], rtol=0, atol=0.05)
+
+
+def test_learning_rate_warms_up_then_decays_to_lr_final(tmp_path):
+    segs = _segments()
+    cfg = tiny_config(tmp_path, lr=1e-3, warmup_steps=4, lr_final=1e-4, epochs=10)
+    trainer = Trainer(cfg, build_window_data(segs, beats_per_sample=2, context_beats=3))
+    total = cfg.epochs * trainer.steps_per_epoch
+    lrs = [trainer.learning_rate(s) for s in range(total + 1)]
+    assert lrs[0] == pytest.approx(1e-3 * 0.25, rel=1e-2)  # warm-up: (step + 1) / 4 of the cosine value
+    assert max(lrs) <= 1e-3 + 1e-12
+    after = lrs[4:]
+    assert all(a >= b - 1e-15 for a, b in zip(after, after[1:]))  # monotone decay after the warm-up
+    assert lrs[-1] == pytest.approx(1e-4)
+    constant = Trainer(tiny_config(tmp_path, lr=1e-3), trainer.data)
+    assert constant.learning_rate(0) == constant.learning_rate(50) == 1e-3
+
+
+def test_cpu_budget_stops_at_an_epoch_end_and_is_recorded(tmp_path):
+    cfg = tiny_config(tmp_path, epochs=50, max_cpu_minutes=1e-6)
+    final = train(cfg, segments=_segments(), progress=False)
+    meta = load_checkpoint(final).metadata
+    assert meta["epochs"] == 1  # the budget is checked at each epoch end
+    assert meta["cpu_s"] > 0

@@ -191,9 +191,33 @@ def translation_cost_matrix(trans_a: torch.Tensor, trans_b: torch.Tensor) -> tor
     return torch.cdist(trans_a.reshape(trans_a.shape[0], -1), trans_b.reshape(trans_b.shape[0], -1), p=1.0)
 
 
+def frame_steps(rot: torch.Tensor, trans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""Frame-to-frame motion of a batch: :math:`R_t^T R_{t+1}` per joint and :math:`T_{t+1} - T_t`.
+
+    Parameters
+    ----------
+    rot : tensor, shape (m, T, J, 3, 3)
+    trans : tensor, shape (m, T, 3), metres
+
+    Returns
+    -------
+    step_rot : tensor, shape (m, T - 1, J, 3, 3)
+        Each joint's rotation from one frame to the next, in its parent's frame.
+    step_trans : tensor, shape (m, T - 1, 3), metres
+    """
+    return rot[:, :-1].transpose(-1, -2) @ rot[:, 1:], trans[:, 1:] - trans[:, :-1]
+
+
 def dance_cost_matrix(rot_a: torch.Tensor, trans_a: torch.Tensor, rot_b: torch.Tensor, trans_b: torch.Tensor, *,
-                      translation_weight: float = 1.0, method: str = "trace") -> torch.Tensor:
-    r"""The dance cost :math:`c = c_R + w_T c_T` (eqs. 5 and 6) between every pair of two batches.
+                      translation_weight: float = 1.0, method: str = "trace",
+                      velocity_weight: float = 0.0) -> torch.Tensor:
+    r"""The dance cost :math:`c = c_R + w_T c_T + w_V c_V` (eqs. 5 and 6) between every pair of two batches.
+
+    :math:`c_V` (not in the paper, off by default) is the same cost on the frame-to-frame steps of
+    :func:`frame_steps`: :math:`c_R` of :math:`R_t^T R_{t+1}` plus :math:`w_T` times :math:`c_T` of
+    :math:`T_{t+1} - T_t`. Pose costs alone do not see the order of poses within a window, so a
+    generator can match the data's poses while moving between them faster or more jerkily than the
+    data; :math:`c_V` makes the speed of every joint part of the distance.
 
     Parameters
     ----------
@@ -204,6 +228,8 @@ def dance_cost_matrix(rot_a: torch.Tensor, trans_a: torch.Tensor, rot_b: torch.T
         gives no weight).
     method : str
         Passed to :func:`rotation_cost_matrix`.
+    velocity_weight : float
+        :math:`w_V`, dimensionless (0: the paper's cost).
 
     Returns
     -------
@@ -212,6 +238,10 @@ def dance_cost_matrix(rot_a: torch.Tensor, trans_a: torch.Tensor, rot_b: torch.T
     cost = rotation_cost_matrix(rot_a, rot_b, method=method)
     if translation_weight:
         cost = cost + translation_weight * translation_cost_matrix(trans_a, trans_b)
+    if velocity_weight:
+        step_a, step_b = frame_steps(rot_a, trans_a), frame_steps(rot_b, trans_b)
+        cost = cost + velocity_weight * dance_cost_matrix(*step_a, *step_b, translation_weight=translation_weight,
+                                                          method=method)
     return cost
 
 

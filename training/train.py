@@ -22,6 +22,7 @@ before OT and GW) follows the same trajectory as one process.
 from __future__ import annotations
 
 import csv
+import math
 import os
 import subprocess
 import time
@@ -64,10 +65,12 @@ class TrainConfig:
     batch_size: int = 128
     epochs: int = 150
     max_minutes: float | None = None    # stop at the first epoch end past this wall time
+    max_cpu_minutes: float | None = None  # stop at the first epoch end past this much process CPU time
     max_steps: int | None = None
     optimizer: str = "rmsprop"
     lr: float = 1e-3
     warmup_steps: int = 0               # linear learning-rate warm-up of both optimisers
+    lr_final: float | None = None       # cosine decay from lr to lr_final over all epochs (None: constant)
     n_gen: int = 10
     # objectives
     eps: float = 0.01                   # relative to the mean data-data cost (training.losses)
@@ -76,6 +79,7 @@ class TrainConfig:
     gw_projections: int = 20
     gw_weight: float = 1.0
     translation_weight: float = 10.0    # squared radians per metre of L1 root displacement
+    velocity_weight: float = 0.0        # weight of the frame-to-frame step cost (training.losses.dance_cost_matrix)
     style_cost: float = 1.0             # extra OT cost (in mean data costs) for pairs of different styles
     cost_method: str = "trace"
     embed_dim: int = 32
@@ -343,6 +347,7 @@ class Trainer:
             self.ddp_critics = {n: DDP(c) for n, c in self.critics.items()}
         self.epoch = 0
         self.step = 0
+        self.cpu_s = 0.0  # process CPU seconds of this run so far (the budget of --max-cpu-minutes)
 
     def _optimizer(self, params):
         if self.cfg.optimizer == "rmsprop":
@@ -401,7 +406,7 @@ class Trainer:
 
         def cost(ra, ta, rb, tb):
             return L.dance_cost_matrix(ra, ta, rb, tb, translation_weight=cfg.translation_weight,
-                                       method=cfg.cost_method)
+                                       method=cfg.cost_method, velocity_weight=cfg.velocity_weight)
 
         c_gh = cost(g_rot, g_tr, h_rot, h_tr)
         out = StepLosses(phase="f" if update_f else "theta")
@@ -482,11 +487,22 @@ class Trainer:
         return StepLosses(ot=-float(w_dance.detach()), gw=-float(w_pair.detach()), loss=float(loss.detach()),
                           phase="critic")
 
+    def learning_rate(self, step: int) -> float:
+        """The learning rate of ``step``: linear warm-up, then constant or a cosine decay to ``lr_final``."""
+        cfg = self.cfg
+        lr = cfg.lr
+        if cfg.lr_final is not None:
+            progress = min(1.0, step / max(1, cfg.epochs * self.steps_per_epoch))
+            lr = cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + math.cos(math.pi * progress))
+        if cfg.warmup_steps:
+            lr *= min(1.0, (step + 1) / cfg.warmup_steps)
+        return lr
+
     def train_step(self, gen_b: dict, real_b: dict, noise: torch.Tensor) -> StepLosses:
-        scale = min(1.0, (self.step + 1) / self.cfg.warmup_steps) if self.cfg.warmup_steps else 1.0
+        lr = self.learning_rate(self.step)
         for opt in (self.gen_opt, self.critic_opt):
             for group in (opt.param_groups if opt is not None else []):
-                group["lr"] = self.cfg.lr * scale
+                group["lr"] = lr
         fn = {"mdot": self._mdot_step, "lstm_l2": self._l2_step, "wgan": self._wgan_step}[self.cfg.method]
         out = fn(gen_b, real_b, noise)
         self.step += 1
@@ -497,14 +513,14 @@ class Trainer:
         cfg = self.cfg
         meta = {
             "method": cfg.method, "config": asdict(cfg), "epochs": self.epoch, "steps": self.step,
-            "wall_s": round(wall_s, 1), "losses": losses, "train_sequences": self.data.names,
+            "wall_s": round(wall_s, 1), "cpu_s": round(self.cpu_s, 1), "losses": losses, "train_sequences": self.data.names,
             "train_beats": int(self.data.rotations.shape[0]), "windows": int(len(self.data.gen_starts)),
             "processes": self.world, "commit": _git_commit(), "torch": str(torch.__version__),
         }
         state = None
         if with_state:
             state = {"generator_optimizer": self.gen_opt.state_dict(), "epoch": self.epoch, "step": self.step,
-                     "wall_s": wall_s, "critics": {n: c.state_dict() for n, c in self.critics.items()},
+                     "wall_s": wall_s, "cpu_s": self.cpu_s, "critics": {n: c.state_dict() for n, c in self.critics.items()},
                      "critic_optimizer": self.critic_opt.state_dict() if self.critic_opt else None}
         from mdot_live.features import FeatureConfig
 
@@ -529,6 +545,7 @@ class Trainer:
         if self.critic_opt is not None:
             self.critic_opt.load_state_dict(state["critic_optimizer"])
         self.epoch, self.step = int(state["epoch"]), int(state["step"])
+        self.cpu_s = float(state.get("cpu_s", 0.0))
         return float(state.get("wall_s", 0.0))
 
 
@@ -586,6 +603,7 @@ def train(cfg: TrainConfig, *, segments: Sequence | None = None, resume: str | P
         bar = tqdm(total=total_steps, initial=min(trainer.step, total_steps), desc=f"mdot train ({cfg.method})",
                    mininterval=5.0, dynamic_ncols=True)
     t0 = time.perf_counter() - wall_before
+    cpu0, cpu_before = time.process_time(), trainer.cpu_s
     epoch_losses: dict = {}
     stop = False
     while trainer.epoch < cfg.epochs and not stop:
@@ -615,13 +633,16 @@ def train(cfg: TrainConfig, *, segments: Sequence | None = None, resume: str | P
         trainer.epoch += 1
         epoch_losses = {k: _mean(v) for k, v in sums.items()}
         wall = time.perf_counter() - t0
-        over_budget = cfg.max_minutes is not None and wall > 60.0 * cfg.max_minutes
+        trainer.cpu_s = cpu_before + time.process_time() - cpu0
+        over_budget = ((cfg.max_minutes is not None and wall > 60.0 * cfg.max_minutes)
+                       or (cfg.max_cpu_minutes is not None and trainer.cpu_s > 60.0 * cfg.max_cpu_minutes))
         stop = stop or over_budget
         if rank == 0 and (trainer.epoch % cfg.checkpoint_every == 0 or trainer.epoch >= cfg.epochs or stop):
             ckpt = trainer.checkpoint(wall_s=wall, losses=epoch_losses)
             save_checkpoint(out_dir / f"epoch_{trainer.epoch:04d}.pt", ckpt)
             save_checkpoint(out_dir / "last.pt", ckpt)
     wall = time.perf_counter() - t0
+    trainer.cpu_s = cpu_before + time.process_time() - cpu0
     final = out_dir / "final.pt"
     if rank == 0:
         ckpt = trainer.checkpoint(wall_s=wall, losses=epoch_losses)
@@ -657,7 +678,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_from_args(args) -> int:
     cfg = load_train_config(args.config, cache=args.cache, out_dir=args.out, epochs=args.epochs,
-                            max_minutes=args.max_minutes, seed=args.seed)
+                            max_minutes=args.max_minutes, max_cpu_minutes=args.max_cpu_minutes, seed=args.seed)
     final = train(cfg, resume=args.resume, progress=not args.no_progress)
     if _world()[0] == 0:
         print(f"final checkpoint: {final}")

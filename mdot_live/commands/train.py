@@ -11,6 +11,9 @@ def add_train_arguments(parser) -> None:
     parser.add_argument("--resume", help="training checkpoint to continue from (e.g. OUT/last.pt)")
     parser.add_argument("--epochs", type=int, help="override the config's epochs")
     parser.add_argument("--max-minutes", type=float, help="stop at the first epoch end past this wall time")
+    parser.add_argument("--max-cpu-minutes", type=float,
+                        help="stop at the first epoch end past this much process CPU time (a budget that "
+                             "does not depend on what else runs on the machine)")
     parser.add_argument("--seed", type=int, help="override the config's seed")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
