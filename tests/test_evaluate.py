@@ -262,6 +262,10 @@ def test_raw_ground_truth_is_prepared_once_then_read_from_its_cache(tmp_path):
     again = E.raw_test_sequences(tmp_path / "data", ["DANCE_R_1"], tmp_path / "raw", log=logs.append)
     assert len(logs) == 1  # current: not prepared again
     np.testing.assert_array_equal(again[0].rotations, first[0].rotations)
+    # the re-timed row's beat-level hint makes a different input: prepared again, with the hint
+    hinted = E.raw_test_sequences(tmp_path / "data", ["DANCE_R_1"], tmp_path / "raw", log=logs.append,
+                                  beat_interval_hints_s={"DANCE_R_1": 0.5})
+    assert len(logs) == 2 and hinted[0].report["beat_interval_hint_s"] == 0.5
     from mdot_live.errors import DataError
 
     with pytest.raises(DataError, match="DANCE_W_9"):

@@ -881,12 +881,17 @@ PROTOCOL_NOTES = f"""## Protocol
 
 
 def raw_test_sequences(data_dir: str | Path, names: Iterable[str], raw_cache: str | Path,
-                       log: Callable[[str], None] = print) -> list:
+                       log: Callable[[str], None] = print, *,
+                       beat_interval_hints_s: dict[str, float | None] | None = None) -> list:
     """The test sequences prepared with the raw timing (frames contiguous from ``start_position``).
 
     Each is read from ``raw_cache`` when its file there is current (same inputs, timing and code as
     ``training.prepare`` hashes them), else prepared now (IK and features, no re-timing) and stored.
+    ``beat_interval_hints_s`` maps a name to the beat-level hint its re-timed version was prepared
+    with (``report["beat_interval_hint_s"]``), so both rows score against the same music beats:
+    without it a song the tracker follows at eighth notes keeps them in the raw row.
     """
+    hints = dict(beat_interval_hints_s or {})
     from mdot_live.features import FeatureConfig
     from training import prepare as P
     from training.dataset import load_sequence
@@ -898,7 +903,9 @@ def raw_test_sequences(data_dir: str | Path, names: Iterable[str], raw_cache: st
     for name in sorted(names):
         folder = Path(data_dir) / name
         path = raw_cache / f"{name}.npz"
-        want = P.input_hash(folder, timing="raw", config=config) if folder.is_dir() else None
+        hint = hints.get(name)
+        want = (P.input_hash(folder, timing="raw", config=config, beat_interval_hint_s=hint)
+                if folder.is_dir() else None)
         current = False
         if path.is_file():
             with np.load(path) as d:
@@ -907,7 +914,7 @@ def raw_test_sequences(data_dir: str | Path, names: Iterable[str], raw_cache: st
             if want is None:
                 raise DataError(f"{folder}: test sequence missing from the dataset and from {raw_cache}")
             t = time.time()
-            seq = P.prepare_sequence(load_sequence(folder), timing="raw", config=config)
+            seq = P.prepare_sequence(load_sequence(folder), timing="raw", config=config, beat_interval_hint_s=hint)
             P.save_prepared(path, seq, input_hash=want, config=config)
             log(f"  prepared {name} with raw timing in {time.time() - t:.1f} s")
     files = {p.stem for p in raw_cache.glob("DANCE_*.npz")}

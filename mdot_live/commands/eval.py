@@ -102,7 +102,9 @@ def run(args: argparse.Namespace) -> int:
     ground_truth = {"Ground truth (re-timed)": gt_retimed}
     if not args.no_raw:
         raw_cache = args.raw_cache if args.raw_cache is not None else cache.parent / f"{cache.name}-raw"
-        raw = [E.eval_sequence(s) for s in E.raw_test_sequences(args.data, [s.name for s in test_music], raw_cache)]
+        hints = {s.name: s.report.get("beat_interval_hint_s") for s in test_music}
+        raw = [E.eval_sequence(s) for s in E.raw_test_sequences(args.data, [s.name for s in test_music], raw_cache,
+                                                                 beat_interval_hints_s=hints)]
         ground_truth = {"Ground truth (raw)": E.ground_truth_dances(raw, "Ground truth (raw)"), **ground_truth}
     classifier = load_style_classifier(args.classifier)
     generators, paper_rows, feature_configs = {}, {}, {}
