@@ -133,7 +133,7 @@ def test_config_errors(tmp_path):
 
 
 @pytest.mark.parametrize("name,epochs", [("mdot", 150), ("no_gw", 150), ("lstm_l2", 150), ("wgan", 150),
-                                         ("mdot_v2", 100), ("no_gw_v2", 100)])
+                                         ("mdot_v2", 50), ("no_gw_v2", 50)])
 def test_shipped_configs_load(name, epochs):
     from mdot_live.paths import CONFIG_DIR
 

@@ -8,7 +8,7 @@ threads: 1
 beats_per_sample: 2        # a sample is 2 consecutive beats (20 poses); the paper does not say (4 did not fit the budget)
 context_beats: 8           # warm-up beats of the causal context before each window
 batch_size: 128            # m
-epochs: 100                # CHANGED: the paper converges "around 150 epochs"; 100 with the decay fits the budget
+epochs: 50                 # CHANGED: the paper converges "around 150 epochs"; 50 with the decay fit the budget
 optimizer: rmsprop
 lr: 0.001
 warmup_steps: 100          # CHANGED (added): linear warm-up; plain RMSprop at 1e-3 blew the root translation up in 3 steps

@@ -7,7 +7,7 @@ threads: 1
 beats_per_sample: 2
 context_beats: 8
 batch_size: 128
-epochs: 100
+epochs: 50
 optimizer: rmsprop
 lr: 0.001
 warmup_steps: 100
