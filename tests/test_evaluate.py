@@ -270,3 +270,44 @@ def test_raw_ground_truth_is_prepared_once_then_read_from_its_cache(tmp_path):
 
     with pytest.raises(DataError, match="DANCE_W_9"):
         E.raw_test_sequences(tmp_path / "data", ["DANCE_W_9"], tmp_path / "raw")
+
+
+def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_classifier):
+    from mdot_live.checkpoint import load_checkpoint
+    from mdot_live.errors import CheckpointError
+    from training import select as S
+
+    names = [f"DANCE_{c}_{i}" for c in "WTCR" for i in (1, 2)]
+    seqs = make_sequences(2, 12.0, seed=11)
+    for s, n in zip(seqs, names):
+        s.name = n
+    write_prepared_cache(tmp_path / "cache", seqs, retimed=True)
+    split = tmp_path / "split.yaml"
+    split.write_text("test: [DANCE_W_2]\n")
+    clf = SC.save_style_classifier(tmp_path / "clf.pt", tiny_classifier)
+    run = tmp_path / "run"
+    run.mkdir()
+    with pytest.raises(CheckpointError, match="no epoch_NNNN.pt"):
+        S.select_run(run, cache=tmp_path / "cache", split=split, classifier=clf)
+    for epoch in (5, 10):
+        tiny_checkpoint(run / f"epoch_{epoch:04d}.pt")
+        torch.manual_seed(epoch)  # a different network per epoch
+        ck = load_checkpoint(run / f"epoch_{epoch:04d}.pt")
+        ck.weights = {k: v + 0.5 * torch.randn_like(v) if v.is_floating_point() else v for k, v in ck.weights.items()}
+        from mdot_live.checkpoint import save_checkpoint
+
+        save_checkpoint(run / f"epoch_{epoch:04d}.pt", ck)
+    from mdot_live.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="DANCE_W_2 are in the test split"):
+        S.select_run(run, cache=tmp_path / "cache", split=split, classifier=clf, validation=["DANCE_W_1", "DANCE_W_2"])
+    out = S.select_run(run, cache=tmp_path / "cache", split=split, classifier=clf,
+                       validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"])
+    sel = load_checkpoint(out).metadata["selection"]
+    table = sel["table"]
+    assert set(table) == {"ground truth", "epoch_0005.pt", "epoch_0010.pt"}
+    assert sel["validation_sequences"] == ["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"]
+    assert sel["chosen"] == min(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["fid"])
+    assert table["epoch_0005.pt"]["fid"] != table["epoch_0010.pt"]["fid"]
+    assert "diversity" in table["ground truth"] and json.loads((run / "selection.json").read_text())["chosen"] == sel["chosen"]
+    assert load_checkpoint(out).training_state is None

@@ -1,0 +1,118 @@
+"""Pick a run's checkpoint on training sequences only: ``python -m training.select RUN_DIR ...``.
+
+Every ``epoch_NNNN.pt`` of each run dances a fixed set of *training-split* songs (the test split
+plays no part), scored with the evaluation's own metrics (:func:`training.evaluate.evaluate`: FID
+against the training data, beat matching minus chance, diversity, speed and acceleration against
+the data). The rule, fixed before any run was scored: **the lowest validation FID**. The chosen
+checkpoint is written as ``RUN_DIR/selected.pt`` (an export, no optimiser) with the criterion and
+the table in ``metadata["selection"]``, and the table as ``RUN_DIR/selection.json``.
+
+The same rule picks the checkpoint of every method, so baselines and ablations are compared at
+their best epoch by a criterion none of them was tuned on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+VALIDATION_SEQUENCES = ("DANCE_W_3", "DANCE_W_10", "DANCE_W_20", "DANCE_R_2", "DANCE_R_4", "DANCE_C_2", "DANCE_T_5")
+"""Training-split songs the selection dances (every style; the same list chose the first shipped model)."""
+
+RULE = "lowest FID on the validation songs (training split), against the training data"
+COLUMNS = ("fid", "beat_matching", "beat_matching_minus_chance", "diversity", "speed_p95_vs_data",
+           "accel_p95_vs_data")
+
+
+def _epoch_of(path: str | Path) -> int:
+    return int(Path(path).stem.split("_")[-1])
+
+
+def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, split: str | Path | None = None,
+                      validation: Sequence[str] = VALIDATION_SEQUENCES, seeds: int = 2,
+                      classifier: str | Path | None = None) -> dict[str, dict]:
+    """Validation figures of each checkpoint, ``{path: {metric: value}}`` pooled over styles, and of
+    the validation songs' own dances under ``"ground truth"``."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from mdot_live.errors import ConfigError, DataError
+    from mdot_live.generator import Generator
+    from training import evaluate as E
+    from training.style_classifier import load_style_classifier
+
+    torch.set_num_threads(1)
+    cache = Path(cache) if cache is not None else E.default_cache(None)
+    train, test = E.load_split_sequences(cache, split)
+    leaked = sorted(set(validation) & {s.name for s in test})
+    if leaked:
+        raise ConfigError(f"validation sequences {', '.join(leaked)} are in the test split; selection must not see it")
+    val = [E.eval_sequence(s) for s in train if s.name in set(validation) and s.has_audio]
+    if not val:
+        raise DataError(f"{cache}: none of the validation sequences {', '.join(validation)} is prepared")
+    reference = [E.Dance("train", s.name, s.style, 0, E.sequence_positions(s), None) for s in train]
+    classifier = load_style_classifier(classifier)
+    cfg = E.EvalConfig(n_seeds=seeds, n_fid_trials=3, n_trials=5)
+    table: dict[str, dict] = {}
+    with threadpool_limits(1):
+        ev = E.evaluate(reference=reference, ground_truth={"gt": E.ground_truth_dances(val, "gt")}, generators={},
+                        test_sequences=val, classifier=classifier, cfg=cfg, log=lambda _msg: None)
+    gt = ev.results["gt"]
+    table["ground truth"] = {k: float(gt[k]["all"]) for k in COLUMNS if k in gt and "all" in gt[k]}
+    print("  ground truth: " + ", ".join(f"{k} {v:.3f}" for k, v in table["ground truth"].items()), flush=True)
+    for path in paths:
+        gen = Generator.load(path)
+        with threadpool_limits(1):
+            ev = E.evaluate(reference=reference, ground_truth={}, generators={"g": (gen.generate, list(gen.styles))},
+                            test_sequences=val, classifier=classifier, cfg=cfg, log=lambda _msg: None)
+        res = ev.results["g"]
+        table[str(path)] = {k: float(res[k]["all"]) for k in COLUMNS if k in res and "all" in res[k]}
+        table[str(path)]["epoch"] = _epoch_of(path)
+        print(f"  {path}: " + ", ".join(f"{k} {v:.3f}" for k, v in table[str(path)].items()), flush=True)
+    return table
+
+
+def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Path | None = None,
+               validation: Sequence[str] = VALIDATION_SEQUENCES, classifier: str | Path | None = None) -> Path:
+    """Score every epoch checkpoint of ``run_dir``, write ``selected.pt`` and ``selection.json``."""
+    from mdot_live.checkpoint import load_checkpoint, save_checkpoint
+    from mdot_live.errors import CheckpointError
+
+    run_dir = Path(run_dir)
+    paths = sorted(run_dir.glob("epoch_*.pt"), key=_epoch_of)
+    if not paths:
+        raise CheckpointError(f"{run_dir}: no epoch_NNNN.pt checkpoints to select from")
+    t0 = time.time()
+    table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
+    best = min((p for p in table if p != "ground truth"), key=lambda p: table[p].get("fid", np.inf))
+    ckpt = load_checkpoint(best)
+    ckpt.training_state = None
+    ckpt.metadata = {**ckpt.metadata, "selection": {
+        "rule": RULE, "validation_sequences": list(validation), "chosen": Path(best).name,
+        "table": {(Path(p).name if p != "ground truth" else p): v for p, v in table.items()}}}
+    out = run_dir / "selected.pt"
+    save_checkpoint(out, ckpt)
+    (run_dir / "selection.json").write_text(json.dumps(ckpt.metadata["selection"], indent=1))
+    print(f"{run_dir}: chose {Path(best).name} (FID {table[best]['fid']:.1f}) of {len(paths)} checkpoints "
+          f"in {time.time() - t0:.0f} s -> {out}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.select", description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="run folders holding epoch_NNNN.pt checkpoints")
+    parser.add_argument("--cache", help="prepared data (default: the user cache 'prepared')")
+    parser.add_argument("--split", help="split YAML (default: configs/split.yaml)")
+    args = parser.parse_args(argv)
+    for run in args.runs:
+        select_run(run, cache=args.cache, split=args.split)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
