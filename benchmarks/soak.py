@@ -1,9 +1,11 @@
 """Soak test: a long song played in real time through the whole live path (10 minutes by default).
 
 Prints, at the end: dropped audio blocks, control-loop underruns, control jitter, and the
-process's resident memory after the first minute and at the end (growth must stay under 10 MB).
-The poses go to the recorder (spilled to disk as they arrive) and, with ``--sim``, to the
-simulator on its own thread. It takes as long as the song: never run it from the tests.
+resident memory of the whole process tree (this process and its children: the simulator's
+process with ``--sim``) after the first minute and at the end (growth must stay under 10 MB),
+with the live process's and the children's share. The poses go to the recorder (spilled to disk
+as they arrive) and, with ``--sim``, to the simulator in its own process, as ``mdot perform``
+does. It takes as long as the song: never run it from the tests.
 
 Usage::
 
@@ -22,11 +24,39 @@ from pathlib import Path
 import numpy as np
 
 
-def rss_mb() -> float:
-    """Resident set size of this process in MiB (Linux ``/proc/self/statm``)."""
-    with open("/proc/self/statm") as fh:
-        pages = int(fh.read().split()[1])
+def rss_mb(pid: int | str = "self") -> float:
+    """Resident set size of a process in MiB (Linux ``/proc/<pid>/statm``; 0 if it is gone)."""
+    try:
+        with open(f"/proc/{pid}/statm") as fh:
+            pages = int(fh.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0.0
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def descendants(pid: int) -> list[int]:
+    """Process ids of every descendant of ``pid`` (children, their children, ...), from ``/proc``."""
+    parent_of = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+                parent_of[int(entry)] = int(fields[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    found, frontier = [], [pid]
+    while frontier:
+        p = frontier.pop()
+        kids = [c for c, pp in parent_of.items() if pp == p]
+        found += kids
+        frontier += kids
+    return found
+
+
+def tree_rss_mb() -> tuple[float, float]:
+    """(this process, its descendants together) resident memory in MiB."""
+    return rss_mb(), sum(rss_mb(c) for c in descendants(os.getpid()))
 
 
 def main() -> None:
@@ -36,7 +66,7 @@ def main() -> None:
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--untrained", action="store_true")
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
-    p.add_argument("--sim", action="store_true", help="also drive the simulator (on its own thread)")
+    p.add_argument("--sim", action="store_true", help="also drive the simulator (in its own process)")
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
     args = p.parse_args()
 
@@ -44,7 +74,7 @@ def main() -> None:
 
     from mdot_live.audio_in import ArraySource
     from mdot_live.beats import OnlineBeatTracker
-    from mdot_live.sinks import BackgroundSink, Recorder, open_sim_sink
+    from mdot_live.sinks import Recorder, open_sim_process
     from mdot_live.stream import Performance, PerformanceConfig
     from mdot_live.synth import synth_music
 
@@ -60,43 +90,51 @@ def main() -> None:
     out = Path(tempfile.mkdtemp(prefix="mdot-soak-"))
     sinks = [Recorder(out / "soak.npz", rate_hz=args.rate)]
     if args.sim:
-        sinks.append(BackgroundSink(open_sim_sink(rate_hz=args.rate), name="mdot-sim"))
+        sinks.append(open_sim_process(rate_hz=args.rate))
     config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
     tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
     perf = Performance(ArraySource(music.y, sr=fc.sr, play=False, name="soak music"), gen, sinks,
                        config=config, tracker=tracker)
     del music  # only the source's copy is needed from here
 
-    samples: list[tuple[float, float]] = []
+    samples: list[tuple[float, float, float]] = []  # (seconds, live process MiB, children MiB)
     done = threading.Event()
 
     def sample_memory() -> None:
         t0 = time.monotonic()
         while not done.wait(5.0):
-            samples.append((time.monotonic() - t0, rss_mb()))
+            samples.append((time.monotonic() - t0, *tree_rss_mb()))
 
     sampler = threading.Thread(target=sample_memory, daemon=True)
     sampler.start()
     report = perf.run()
     done.set()
     sampler.join()
+    if args.sim:  # only the samples while the simulator's process lived (it is gone after the run)
+        samples = [s for s in samples if s[2] > 0]
     t = np.array([s[0] for s in samples])
-    m = np.array([s[1] for s in samples])
-    after_first = m[t >= 60.0]
-    base = after_first[0] if after_first.size else float("nan")
-    growth = (after_first.max() - base) if after_first.size else float("nan")
+    own = np.array([s[1] for s in samples])
+    kids = np.array([s[2] for s in samples])
     print(f"dropped audio blocks {report.dropped_blocks} of {report.blocks + report.dropped_blocks}; "
           f"underruns {report.underruns} in {report.ticks} ticks; "
-          f"jitter p50 {report.jitter_p50_ms:.3f} ms p99 {report.jitter_p99_ms:.3f} ms")
-    print(f"resident memory: {base:.1f} MiB at 1 min, max {after_first.max() if after_first.size else float('nan'):.1f}"
-          f" MiB after, end {m[-1] if m.size else float('nan'):.1f} MiB; growth after the first minute "
-          f"{growth:.2f} MiB (limit 10)")
-    minutes = [f"{m[np.searchsorted(t, 60.0 * k)]:.1f}" for k in range(1, int(t[-1] // 60) + 1)] if m.size else []
-    print(f"resident memory at each minute (MiB): {', '.join(minutes)}")
+          f"jitter p50 {report.jitter_p50_ms:.3f} ms p99 {report.jitter_p99_ms:.3f} ms; "
+          f"load average at the end {os.getloadavg()[0]:.1f}")
+    after = t >= 60.0
+    for label, m in (("process tree", own + kids), ("live process", own), ("children", kids)):
+        if not after.any():
+            print(f"{label}: shorter than a minute, no growth figure")
+            continue
+        a = m[after]
+        print(f"{label:12s} resident memory: {a[0]:.1f} MiB at 1 min, max after {a.max():.1f} MiB, end {m[-1]:.1f} MiB; "
+              f"growth after the first minute {a.max() - a[0]:.2f} MiB" + (" (limit 10)" if label == "process tree" else ""))
+    tree = own + kids
+    minutes = [f"{tree[np.searchsorted(t, 60.0 * k)]:.1f}" for k in range(1, int(t[-1] // 60) + 1)
+               if np.searchsorted(t, 60.0 * k) < len(t)] if t.size else []
+    print(f"process tree resident memory at each minute (MiB): {', '.join(minutes)}")
     print(f"beats danced {len(report.beats)}; recording {out / 'soak.npz'}")
     if args.sim:
         bg = sinks[1]
-        print(f"simulator: {bg.sent} poses simulated, {bg.skipped} skipped (it was busy)")
+        print(f"simulator (own process): {bg.sent} poses simulated, {bg.skipped} skipped (it was busy)")
 
 
 if __name__ == "__main__":

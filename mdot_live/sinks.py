@@ -11,9 +11,10 @@ performance calls on Ctrl-C and on errors.
 - :class:`StatusLine`: one self-overwriting line (tempo, beats, latency, dropped blocks).
 - :func:`open_sim_sink` / :func:`open_robot_sink`: the ROBOT part's ``sim.sink.SimSink`` and
   ``robot.sink.RobotSink`` built from a profile name, port and options.
-- :class:`BackgroundSink`: runs a slow sink (the simulator steps physics, a robot waits on the
-  bus) on its own thread, always with the newest pose, so the control loop keeps its rate; poses
-  it had no time for are counted, not queued.
+- :class:`BackgroundSink`: runs a slow sink (a robot waits on the bus) on its own thread, always
+  with the newest pose, so the control loop keeps its rate; poses it had no time for are counted,
+  not queued. :func:`open_sim_process` does the same for the simulator in its own process
+  (:class:`mdot_live.process_sink.ProcessSink`), off the live process's GIL and heap.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from mdot_live.errors import MdotError
 from mdot_live.motion import Motion, save_npz
 from mdot_live.skeleton import NUM_JOINTS
 
-__all__ = ["BackgroundSink", "Recorder", "StatusLine", "open_robot_sink", "open_sim_sink", "render_recording"]
+__all__ = ["BackgroundSink", "Recorder", "StatusLine", "open_robot_sink", "open_sim_process", "open_sim_sink",
+           "render_recording"]
 
 _ROW = NUM_JOINTS * 9 + 3  # float32 values per recorded pose: rotations then root translation
 
@@ -182,6 +184,20 @@ def open_sim_sink(*, profile: str = "op3", gui: bool = False, video_path: str | 
     except ImportError as exc:
         raise MdotError(f"the simulator output is not available ({exc})") from exc
     return SimSink(profile=profile, gui=gui, video_path=video_path, control_rate_hz=rate_hz)
+
+
+def open_sim_process(*, profile: str = "op3", gui: bool = False, video_path: str | Path | None = None,
+                     rate_hz: float = 50.0):
+    """The simulator of :func:`open_sim_sink` built and driven in its own process, newest pose first.
+
+    Returns a :class:`mdot_live.process_sink.ProcessSink` (``sent``, ``skipped``); the simulator's
+    errors surface in this process as :class:`MdotError` naming it.
+    """
+    from mdot_live.process_sink import ProcessSink
+
+    return ProcessSink(open_sim_sink, {"profile": str(profile), "gui": bool(gui),
+                                       "video_path": None if video_path is None else str(video_path),
+                                       "rate_hz": float(rate_hz)}, name="simulator")
 
 
 def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0):

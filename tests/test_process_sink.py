@@ -1,0 +1,120 @@
+"""ProcessSink: a sink in a child process gets the newest pose; its errors and death reach the parent.
+
+The child sinks below are module-level (the spawned child imports this module to build them); they
+log what they did to a file, since they live in another process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from mdot_live.errors import BusError, MdotError
+from mdot_live.process_sink import ProcessSink
+
+ROT = np.eye(3, dtype=np.float32)[None].repeat(24, 0)
+TRANS = np.array([0.0, 0.9, 0.0], np.float32)
+
+
+class LogSink:
+    """Appends a JSON line per call to ``log``; ``hold`` (a file) blocks the first send until it is gone."""
+
+    def __init__(self, log: str, hold: str | None = None, fail: str | None = None, exit_code: int | None = None):
+        self.log, self.hold, self.fail, self.exit_code = log, hold, fail, exit_code
+
+    def _write(self, **row) -> None:
+        with open(self.log, "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+
+    def open(self):
+        if self.fail == "open":
+            raise BusError("servo 7 does not answer")
+        self._write(event="open", pid=os.getpid())
+        return self
+
+    def send(self, rotations, root_translation, time_s):
+        while self.hold and os.path.exists(self.hold):
+            time.sleep(0.01)
+        if self.fail == "send":
+            raise RuntimeError("physics exploded")
+        if self.exit_code is not None:
+            os._exit(self.exit_code)
+        self._write(event="send", time_s=time_s, trace=float(np.trace(rotations[0])), y=float(root_translation[1]))
+
+    def close(self):
+        self._write(event="close")
+
+
+def read_log(path):
+    return [json.loads(line) for line in open(path)] if os.path.exists(path) else []
+
+
+def test_the_child_gets_the_newest_pose_and_every_skip_is_counted(tmp_path):
+    log, hold = str(tmp_path / "log"), tmp_path / "hold"
+    hold.touch()
+    sink = ProcessSink(LogSink, {"log": log, "hold": str(hold)}, name="test sink")
+    with sink:
+        assert sink.pid != os.getpid() and read_log(log)[0] == {"event": "open", "pid": sink.pid}
+        for k in range(20):  # the child is stuck on the first pose meanwhile
+            sink.send(ROT, TRANS, k / 50)
+        hold.unlink()
+    rows = read_log(log)
+    sends = [r for r in rows if r["event"] == "send"]
+    assert rows[-1] == {"event": "close"} and [r["event"] for r in rows].count("open") == 1
+    assert sends[-1]["time_s"] == 19 / 50 and sends[-1]["trace"] == 3.0 and sends[-1]["y"] == pytest.approx(0.9)
+    assert sink.sent == len(sends) < 20 and sink.sent + sink.skipped == 20
+    sink.close()  # twice is fine
+
+
+def test_an_error_in_the_child_is_raised_in_the_parent_naming_the_sink(tmp_path):
+    with pytest.raises(BusError, match=r"simulator process \(pid \d+\): servo 7 does not answer"):
+        ProcessSink(LogSink, {"log": str(tmp_path / "a"), "fail": "open"}, name="simulator").open()
+
+    sink = ProcessSink(LogSink, {"log": str(tmp_path / "b"), "fail": "send"}, name="simulator").open()
+    sink.send(ROT, TRANS, 0.0)
+    with pytest.raises(MdotError, match=r"simulator process \(pid \d+\): RuntimeError: physics exploded") as info:
+        for k in range(1, 500):  # the next send after the failure raises it
+            sink.send(ROT, TRANS, k / 50)
+            time.sleep(0.01)
+    assert "Traceback" in "".join(info.value.__notes__)
+    assert read_log(tmp_path / "b")[-1] == {"event": "close"}  # the child closed its sink
+    sink.close()
+
+
+def test_a_child_that_dies_is_an_error_with_its_exit_code(tmp_path):
+    sink = ProcessSink(LogSink, {"log": str(tmp_path / "log"), "exit_code": 3}, name="simulator").open()
+    sink.send(ROT, TRANS, 0.0)
+    time.sleep(0.5)
+    with pytest.raises(MdotError, match=r"simulator process \(pid \d+\) died \(exit code 3\)"):
+        sink.close()
+
+
+def test_ctrl_c_is_the_parents_and_close_still_closes_the_child(tmp_path):
+    log = str(tmp_path / "log")
+    sink = ProcessSink(LogSink, {"log": log}, name="simulator").open()
+    os.kill(sink.pid, signal.SIGINT)  # what a terminal's Ctrl-C sends the whole process group
+    time.sleep(0.2)
+    sink.send(ROT, TRANS, 0.5)
+    sink.close()
+    rows = read_log(log)
+    assert [r["event"] for r in rows] == ["open", "send", "close"] and rows[1]["time_s"] == 0.5
+
+
+def test_the_simulator_runs_in_its_own_process_and_records_its_video(tmp_path):
+    """The real pybullet simulator behind the process sink; its video file is finished on close."""
+    pytest.importorskip("pybullet")
+    from mdot_live.sinks import open_sim_process
+
+    video = tmp_path / "sim.gif"
+    sink = open_sim_process(video_path=video, rate_hz=50.0)
+    with sink:
+        for k in range(25):
+            sink.send(ROT, TRANS, k / 50)
+            time.sleep(0.02)
+    assert sink.sent > 0 and sink.sent + sink.skipped == 25
+    assert video.is_file() and video.stat().st_size > 1000
