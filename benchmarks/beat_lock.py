@@ -3,25 +3,31 @@
 For each song (the test split's dataset songs when ``../shared/dance_dataset`` is present, and
 the demo music of each style), the song runs through the live path as fast as possible
 (deterministic: features, online tracker, ``Generator.step`` per beat, scheduler, control loop at
-50 Hz, recorded) with beat lock on and off, and offline through ``mdot generate``'s function
-(:func:`mdot_live.generator.dance_to_audio`, offline beats). Each dance is scored with the
-paper's beat matching (section 5.6; :mod:`training.metrics`: minima of the mean joint speed at
-25 fps within +-2 frames of the music beats) minus its chance level (music beats shifted by
-random fractions of their interval), over the span from the first to the last music beat.
-Music beats: librosa's offline beats of the song (as the evaluation uses); for the demo music,
-its true beats. Two more live columns feed the live path those music beats instead of the online
-tracker's (announced as early as the tracker would), to separate the tracker's share of the gap
-to offline generation from the scheduler's.
+50 Hz, recorded) with beat lock on and off, and offline as ``mdot generate`` does (whole-song
+features, :meth:`mdot_live.generator.Generator.generate` over the reference beats). Each dance is
+scored with the paper's beat matching (section 5.6; :mod:`training.metrics`: minima of the mean
+joint speed at 25 fps within +-2 frames of the music beats) minus its chance level (music beats
+shifted by random fractions of their interval), over the span from the first to the last
+reference beat.
+
+Reference beats, the same for every method: for a dataset song, librosa's offline beats (as the
+evaluation uses) brought to the style's beat level as the data preparation does
+(``training.prepare._fix_beat_level`` with the style's median beat interval from the prepared
+cache's ``report.json``: two test waltzes are tracked at the eighth note); offline generation gets
+those beats. For the demo music, its true beats. Two more live columns feed the live path the
+reference beats instead of the online tracker's (announced as early as the tracker would), to
+separate the tracker's share of the gap to offline generation from the scheduler's. Per song the
+online tracker's beats are also scored against the reference (mir_eval F-measure, +-70 ms; median
+offset of the matched beats).
 
 Usage::
 
-    python benchmarks/beat_lock.py [--checkpoint PATH] [--max-songs N] [--no-dataset]
+    python benchmarks/beat_lock.py [--checkpoint PATH] [--max-songs N] [--no-dataset] [--report PATH]
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -94,32 +100,81 @@ def score(motion, music_beats_s, span_s) -> tuple[float, float, int]:
     return beat_matching(db, mb).ratio, beat_matching_chance(db, mb).ratio, len(db)
 
 
-def songs(args, sr):
-    """(name, style, audio path or None, y, music beats) for every song to score."""
-    import soundfile as sf
+def style_beat_intervals(report_path: Path) -> dict[str, float]:
+    """Per style, the median beat interval (s) of the prepared training data (``report.json``)."""
+    import json
+
+    from mdot_live.errors import DataError
+
+    try:
+        styles = json.loads(Path(report_path).read_text())["total"]["styles"]
+        return {style: float(v["median_beat_interval_s"]) for style, v in styles.items()}
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{report_path}: no per-style median beat interval ({exc})") from exc
+
+
+def reference_beats(path: Path, y: np.ndarray, sr: int, gen, hint_s: float) -> tuple[np.ndarray, str]:
+    """librosa's offline beats of a song at its style's level; (beats, what the level fix did)."""
+    from mdot_live.features import extract_features, offline_beats
+    from training.prepare import _fix_beat_level
+
+    beats = offline_beats(path=path)
+    frames, _ = extract_features(y=y, sr=sr, config=gen.feature_config)
+    fixed, fix = _fix_beat_level(beats, start_s=0.0, end_s=len(y) / sr, hint_s=hint_s,
+                                 onset=frames[:, gen.feature_config.onset_column], onset_fps=gen.feature_config.fps)
+    note = "level as tracked" if fix is None else f"{fix['action']} (tracked interval {fix['from_interval_s']:.3f} s)"
+    return fixed, note
+
+
+def songs(args, sr, gen):
+    """(name, style, y, reference beats, note) for every song to score."""
     import yaml
 
     from mdot_live.commands.perform import DEMO_MUSIC, demo_music
-    from mdot_live.features import load_audio, offline_beats
+    from mdot_live.features import load_audio
     from mdot_live.paths import CONFIG_DIR, shared_dance_dataset
 
     out = []
     data = None if args.no_dataset else shared_dance_dataset()
     if data is not None:
+        hints = style_beat_intervals(args.report)
         split = yaml.safe_load((CONFIG_DIR / "split.yaml").read_text())["test"]
         for style, names in split.items():
             for name in names or []:
                 path = data / name / "audio.mp3"
                 if path.is_file():
-                    out.append((name, style, path, load_audio(path, sr=sr), offline_beats(path=path)))
+                    y = load_audio(path, sr=sr)
+                    beats, note = reference_beats(path, y, sr, gen, hints[style])
+                    out.append((name, style, y, beats, note))
     out = out[: args.max_songs]
-    tmp = Path(tempfile.mkdtemp(prefix="mdot-beatlock-"))
     for style in DEMO_MUSIC:
         music, _ = demo_music(style, duration_s=args.demo_s, tempo_bpm=None, sr=sr)
-        path = tmp / f"demo_{style}.wav"
-        sf.write(path, music.y, sr)
-        out.append((f"demo {style}", style, path, music.y, music.beat_times_s))
+        out.append((f"demo {style}", style, music.y, music.beat_times_s, "true beats"))
     return out
+
+
+def offline_motion(y: np.ndarray, sr: int, gen, style: str, beats_s: np.ndarray, seed: int):
+    """``mdot generate``'s dance of a song over given beats (whole-song features, offline steps)."""
+    from mdot_live.features import beat_features, extract_features
+
+    fc = gen.feature_config
+    frames, _ = extract_features(y=y, sr=sr, config=fc)
+    segments = beat_features(frames, feature_fps=fc.fps, beat_times_s=beats_s, frames_per_beat=gen.frames_per_beat)
+    return gen.generate(segments, np.diff(beats_s), style, seed, start_s=float(beats_s[0]), fps=25.0)
+
+
+def tracker_agreement(report, reference_s: np.ndarray) -> tuple[float, float]:
+    """(F-measure, median offset in ms of the matched beats) of the tracker's beats against the reference."""
+    import mir_eval
+
+    est = np.array([b.time_s for b in report.beats])
+    if est.size == 0:
+        return 0.0, float("nan")
+    f = mir_eval.beat.f_measure(mir_eval.beat.trim_beats(reference_s, 0.0), mir_eval.beat.trim_beats(est, 0.0))
+    near = reference_s[np.abs(est[:, None] - reference_s[None, :]).argmin(axis=1)]
+    d = est - near
+    d = d[np.abs(d) <= 0.07]
+    return float(f), float(np.median(d) * 1e3) if d.size else float("nan")
 
 
 def main() -> None:
@@ -131,44 +186,50 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--lead-s", type=float, default=None, help="tracker announcement lead (default: the live default)")
+    p.add_argument("--report", type=Path, default=None,
+                   help="prepared cache's report.json (style beat intervals; default: <cache>/prepared/report.json)")
     args = p.parse_args()
 
     import torch
 
-    from mdot_live.generator import Generator, dance_to_audio
-
+    from mdot_live.generator import Generator
+    from mdot_live.paths import cache_dir
     from mdot_live.stream import PerformanceConfig
 
+    if args.report is None:
+        args.report = cache_dir() / "prepared" / "report.json"
     torch.set_num_threads(1)
     lead_s = PerformanceConfig().lead_s if args.lead_s is None else args.lead_s
     gen = Generator.load(args.checkpoint)
     sr = gen.feature_config.sr
-    print(f"checkpoint {gen.source}; tracker lead {lead_s:.2f} s; beat matching (paper 5.6) minus chance, "
-          f"within the music's beat span")
-    print(f"{'song':14s} {'style':8s} {'live lock':>18s} {'live no lock':>18s} {'given beats, lock':>18s} "
-          f"{'given, no lock':>18s} {'offline':>18s}")
+    keys = ("lock", "nolock", "given", "given_nolock", "offline")
+    print(f"checkpoint {gen.source}; tracker {args.tracker}, lead {lead_s:.2f} s; beat matching (paper 5.6) "
+          f"minus chance, within the reference beats' span; reference beats at the style's level")
+    print(f"{'song':12s} {'style':8s} " + " ".join(f"{k:>19s}" for k in ("live lock", "live no lock",
+          "given beats, lock", "given, no lock", "offline")) + "   tracker F / offset; reference")
     rows = []
-    for name, style, path, y, mbeats in songs(args, sr):
-        span = (float(mbeats[0]), float(mbeats[-1]))
+    for name, style, y, ref, note in songs(args, sr, gen):
+        span = (float(ref[0]), float(ref[-1]))
         res = {}
-        for key, lock, given in (("lock", True, None), ("nolock", False, None), ("given", True, mbeats),
-                                 ("given_nolock", False, mbeats)):
-            motion, _ = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
-                                    activation=args.tracker, given_beats=given)
-            res[key] = score(motion, mbeats, span)
-        offline, _ = dance_to_audio(path, generator=gen, style=style, seed=args.seed)
-        res["offline"] = score(offline, mbeats, span)
-        rows.append((name, res))
-        cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in
-                         (res["lock"], res["nolock"], res["given"], res["given_nolock"], res["offline"]))
-        print(f"{name:14s} {style:8s} {cells}")
+        live_report = None
+        for key, lock, given in (("lock", True, None), ("nolock", False, None), ("given", True, ref),
+                                 ("given_nolock", False, ref)):
+            motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
+                                      activation=args.tracker, given_beats=given)
+            live_report = rep if key == "lock" else live_report
+            res[key] = score(motion, ref, span)
+        res["offline"] = score(offline_motion(y, sr, gen, style, ref, args.seed), ref, span)
+        f, off = tracker_agreement(live_report, ref)
+        rows.append((name, res, f))
+        cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in (res[k] for k in keys))
+        print(f"{name:12s} {style:8s} {cells}   F {f:.2f} / {off:+.0f} ms; {note}, {len(ref)} beats", flush=True)
     for group, pick in (("dataset", lambda n: not n.startswith("demo")), ("demo", lambda n: n.startswith("demo"))):
-        sel = [r for n, r in rows if pick(n)]
+        sel = [r for n, r, _ in rows if pick(n)]
         if not sel:
             continue
-        mean = {k: (np.mean([r[k][0] for r in sel]), np.mean([r[k][1] for r in sel])) for k in ("lock", "nolock", "given", "given_nolock", "offline")}
+        mean = {k: (np.mean([r[k][0] for r in sel]), np.mean([r[k][1] for r in sel])) for k in keys}
         print(f"mean over {len(sel)} {group} songs: "
-              + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} (+{v[0] - v[1]:.3f})" for k, v in mean.items())
+              + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} ({v[0] - v[1]:+.3f})" for k, v in mean.items())
               + f"; live(lock) - offline BM {100 * (mean['lock'][0] - mean['offline'][0]):+.1f} points, "
               f"given beats (lock) - offline {100 * (mean['given'][0] - mean['offline'][0]):+.1f} points")
 

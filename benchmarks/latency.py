@@ -111,7 +111,7 @@ def main() -> None:
     p.add_argument("--style", default="cha-cha")
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
-    p.add_argument("--sim", action="store_true", help="also drive the simulator (BackgroundSink), as mdot perform does")
+    p.add_argument("--sim", action="store_true", help="also drive the simulator (in its own process), as mdot perform does")
     args = p.parse_args()
     default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
 
@@ -135,9 +135,9 @@ def main() -> None:
     source = ArraySource(music.y, sr=fc.sr, play=False, name="demo music")
     sinks = [NullSink()]
     if args.sim:
-        from mdot_live.sinks import BackgroundSink, open_sim_sink
+        from mdot_live.sinks import open_sim_process
 
-        sinks.append(BackgroundSink(open_sim_sink(rate_hz=args.rate), name="mdot-sim"))
+        sinks.append(open_sim_process(rate_hz=args.rate))
     perf = Performance(source, gen, sinks, config=config, tracker=tracker)
     report = perf.run()
     print(f"control loop + live run jitter p50 {report.jitter_p50_ms:6.3f} ms  p99 {report.jitter_p99_ms:6.3f} ms   "

@@ -110,8 +110,8 @@ def main() -> None:
     report = perf.run()
     done.set()
     sampler.join()
-    if args.sim:  # only the samples while the simulator's process lived (it is gone after the run)
-        samples = [s for s in samples if s[2] > 0]
+    # Only the samples while the music played (closing writes the recording, the simulator exits).
+    samples = [s for s in samples if s[0] <= args.duration_s]
     t = np.array([s[0] for s in samples])
     own = np.array([s[1] for s in samples])
     kids = np.array([s[2] for s in samples])

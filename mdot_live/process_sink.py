@@ -2,9 +2,12 @@
 
 :class:`ProcessSink` builds a sink in a child process (``multiprocessing``, spawn context) from a
 picklable factory and drives it there with the newest pose, like :class:`mdot_live.sinks.BackgroundSink`
-does on a thread. The parent writes each pose into one shared-memory slot (a float32 array under a
-process-shared condition) and returns at once; the child copies out whatever pose is newest when it
-is free, and a pose overwritten before the child took it is counted as skipped.
+does on a thread. The parent writes each pose into one shared-memory slot and rings a semaphore; it
+never waits for the child (no lock is shared: the slot is a sequence lock, whose counter is odd
+while a pose is being written, and the child copies again when it changed under it). The child
+copies out whatever pose is newest when it is free; a pose overwritten before the child took it is
+counted as skipped. (``multiprocessing.Condition.notify`` waits until the woken process runs, which
+made the real-time control thread wait for the simulator's process: underruns.)
 
 Why a process and not a thread: pybullet's physics (several milliseconds per pose) then holds no
 lock the control thread needs (the GIL), and its allocations no longer fragment the live process's
@@ -50,12 +53,27 @@ def _error_message(exc: BaseException) -> tuple:
             "".join(traceback.format_exception(cls, exc, exc.__traceback__)))
 
 
-def _child(factory: Callable, kwargs: dict, row, time_s, state, cv, conn) -> None:
+# Shared counters (int64): the slot's sequence (2 per pose, odd while written), closing, poses
+# sent by the child's sink, poses skipped (overwritten before the child took them).
+_SEQ, _CLOSING, _SENT, _SKIPPED = range(4)
+
+
+def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]:
+    """(sequence, pose, time) of the newest complete pose in the slot (retried while being written)."""
+    while True:
+        seq = int(state[_SEQ])
+        if seq % 2 == 0:
+            pose, t = slot.copy(), float(time_s.value)
+            if int(state[_SEQ]) == seq:
+                return seq, pose, t
+        time.sleep(0.0001)
+
+
+def _child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn) -> None:
     """The child process: build and open the sink, send the newest pose until told to close."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it closes us
     parent_pid = os.getppid()
     slot = np.frombuffer(row, dtype=np.float32)
-    pending, closing, sent = 0, 1, 2
     try:
         sink = factory(**kwargs)
         sink.open()
@@ -64,21 +82,24 @@ def _child(factory: Callable, kwargs: dict, row, time_s, state, cv, conn) -> Non
         return
     conn.send(("ready", os.getpid()))
     message: tuple = ("closed",)
+    taken = 0  # sequence of the last pose sent (0: none yet)
     try:
         while True:
-            with cv:
-                while not state[pending] and not state[closing]:
-                    cv.wait(0.5)
-                    if os.getppid() != parent_pid:  # the parent is gone: close and leave
-                        state[closing] = 1
-                if state[pending]:
-                    pose = slot.copy()
-                    t = time_s.value
-                    state[pending] = 0
-                else:
+            closing = bool(state[_CLOSING])  # read before the slot: a pose written before close is sent
+            if int(state[_SEQ]) == taken:
+                if closing:
                     break
+                bell.acquire(timeout=0.5)
+                while bell.acquire(block=False):  # one wake-up for however many rings
+                    pass
+                if os.getppid() != parent_pid:  # the parent is gone: close and leave
+                    break
+                continue
+            seq, pose, t = _read_slot(slot, time_s, state)
+            state[_SKIPPED] += (seq - taken) // 2 - 1
+            taken = seq
             sink.send(pose[:_ROT].reshape(NUM_JOINTS, 3, 3), pose[_ROT:], t)
-            state[sent] += 1
+            state[_SENT] += 1
     except BaseException as exc:
         message = _error_message(exc)
     finally:
@@ -109,8 +130,8 @@ class ProcessSink:
 
     Attributes
     ----------
-    skipped : int
-        Poses overwritten by a newer one before the child was free.
+    sent, skipped : int
+        Poses the child's sink received; poses overwritten by a newer one before the child was free.
     pid : int or None
         The child's process id while it runs.
     """
@@ -122,18 +143,25 @@ class ProcessSink:
         self.name = name
         self.open_timeout_s = float(open_timeout_s)
         self.close_timeout_s = float(close_timeout_s)
-        self.skipped = 0
         self.pid: int | None = None
         self._proc = None
         self._conn = None
-        self._sent_final: int | None = None
+        self._final: list[int] | None = None  # the shared counters once the child is gone
 
     @property
     def sent(self) -> int:
         """Poses the child's sink received."""
-        if self._sent_final is not None:
-            return self._sent_final
-        return int(self._state[2]) if self._proc is not None else 0
+        return self._count(_SENT)
+
+    @property
+    def skipped(self) -> int:
+        """Poses overwritten by a newer one before the child was free."""
+        return self._count(_SKIPPED)
+
+    def _count(self, which: int) -> int:
+        if self._final is not None:
+            return self._final[which]
+        return int(self._state[which]) if self._proc is not None else 0
 
     def _label(self) -> str:
         return f"{self.name} process" + (f" (pid {self.pid})" if self.pid else "")
@@ -186,17 +214,18 @@ class ProcessSink:
         ctx = mp.get_context("spawn")
         self._row = ctx.RawArray("f", _ROW)
         self._time = ctx.RawValue("d", 0.0)
-        self._state = ctx.RawArray("q", 3)  # pending, closing, sent
-        self._cv = ctx.Condition(ctx.Lock())
+        self._state = ctx.RawArray("q", 4)  # _SEQ, _CLOSING, _SENT, _SKIPPED
+        self._bell = ctx.Semaphore(0)
         self._slot = np.frombuffer(self._row, dtype=np.float32)
+        self._seq = 0
         self._conn, child_conn = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(target=_child, name=f"mdot-{self.name}", daemon=True,
-                                 args=(self.factory, self.kwargs, self._row, self._time, self._state, self._cv,
+                                 args=(self.factory, self.kwargs, self._row, self._time, self._state, self._bell,
                                        child_conn))
         self._proc.start()
         child_conn.close()
         self.pid = self._proc.pid
-        self._sent_final = None
+        self._final = None
         if not wait_any([self._conn, self._proc.sentinel], timeout=self.open_timeout_s):
             self._kill()
             raise MdotError(f"{self._label()} did not open within {self.open_timeout_s:g} s")
@@ -216,19 +245,15 @@ class ProcessSink:
         if self._proc is None:
             self.open()
         self._check()
-        if not self._cv.acquire(timeout=1.0):  # held only for a copy: a child that died holding it
-            self._check()
-            raise MdotError(f"{self._label()} holds the pose slot for over 1 s")
-        try:
-            if self._state[0]:
-                self.skipped += 1
-            self._slot[:_ROT] = np.asarray(rotations, dtype=np.float32).reshape(-1)
-            self._slot[_ROT:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
-            self._time.value = float(time_s)
-            self._state[0] = 1
-            self._cv.notify()
-        finally:
-            self._cv.release()
+        rotations = np.asarray(rotations, dtype=np.float32).reshape(-1)
+        root_translation = np.asarray(root_translation, dtype=np.float32).reshape(-1)
+        self._state[_SEQ] = self._seq + 1  # odd: being written
+        self._slot[:_ROT] = rotations
+        self._slot[_ROT:] = root_translation
+        self._time.value = float(time_s)
+        self._seq += 2
+        self._state[_SEQ] = self._seq
+        self._bell.release()
 
     def close(self) -> None:
         """The child sends the last pose, closes its sink and exits; raises its error, if any.
@@ -237,12 +262,8 @@ class ProcessSink:
         """
         if self._proc is None:
             return
-        if self._cv.acquire(timeout=1.0):
-            try:
-                self._state[1] = 1
-                self._cv.notify()
-            finally:
-                self._cv.release()
+        self._state[_CLOSING] = 1
+        self._bell.release()
         deadline = time.monotonic() + self.close_timeout_s
         ready = wait_any([self._conn, self._proc.sentinel], timeout=self.close_timeout_s)
         message = self._message() if ready else None
@@ -268,7 +289,7 @@ class ProcessSink:
 
     def _shutdown(self) -> None:
         """Forget the child (already exited or told to), keeping its final count."""
-        self._sent_final = int(self._state[2])
+        self._final = [int(v) for v in self._state]
         self._proc.join(5.0)
         self._conn.close()
         self._proc = None

@@ -119,3 +119,26 @@ def test_perform_with_the_shipped_checkpoint_drives_the_simulator(song, tmp_path
     motion = load_npz(a)
     assert abs(motion.num_frames / motion.fps - 6.0) <= 1 / 50
     assert np.isfinite(motion.rotations).all()
+
+
+def test_perform_in_real_time_drives_the_simulator_in_its_own_process(fake_generator, tmp_path, capsys, monkeypatch):
+    """Paced demo music: the simulator runs in a child process and takes (nearly) every pose."""
+    from mdot_live import process_sink
+
+    made = []
+    real = process_sink.ProcessSink.__init__
+
+    def spy(self, *a, **k):
+        real(self, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(process_sink.ProcessSink, "__init__", spy)
+    monkeypatch.setitem(sys.modules, "sounddevice", None)  # no music played out loud
+    rec = tmp_path / "rt.npz"
+    assert main(["perform", "--duration-s", "2", "--record", str(rec), "--no-video", "--quiet",
+                 "--tracker", "onset"]) == 0
+    assert "-> sim;" in capsys.readouterr().out
+    (sim,) = made
+    assert sim.name == "simulator" and sim.pid is not None and sim.sent > 50
+    assert sim.sent + sim.skipped >= 95  # 2 s at 50 Hz, the ticks before the loop started aside
+    assert abs(load_npz(rec).num_frames / 50.0 - 2.0) <= 0.1
