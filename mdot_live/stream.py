@@ -9,8 +9,11 @@
 
 Threads: the audio device (or the paced file's producer) only posts blocks; the calling thread
 runs features, tracker and model (torch on one intra-op thread); the control loop has its own
-thread. With a ``fast`` source there is no thread at all: after each block the control loop emits
-the ticks up to the audio heard so far, so a file-driven run is deterministic.
+thread (in real time the interpreter's switch interval is lowered and the objects alive at the
+start are frozen out of garbage collection, so neither a long bytecode run nor a full collection
+keeps the GIL from it for long). With a ``fast`` source there is no thread at all: after each
+block the control loop emits the ticks up to the audio heard so far, so a file-driven run is
+deterministic.
 
 Causality: the music slice for beat ``i`` covers ``[b_{i-1}, b_i)`` from the frames heard when the
 tracker announces ``b_i`` (a little before it: the part not yet heard holds the last frame, as
@@ -19,6 +22,7 @@ tracker announces ``b_i`` (a little before it: the part not yet heard holds the 
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from contextlib import ExitStack
@@ -330,6 +334,12 @@ class Performance:
             if realtime:
                 sys.setswitchinterval(0.0005)  # the control thread gets the GIL back within 0.5 ms
                 stack.callback(sys.setswitchinterval, switch)
+                # A full garbage collection walks every object (the model, torch, the modules: about
+                # 45 ms here) holding the GIL, long enough to miss control ticks. Everything alive
+                # now lives for the whole run: freeze it, so collections only walk newer objects.
+                gc.collect()
+                gc.freeze()
+                stack.callback(gc.unfreeze)
                 stack.callback(self.control.stop)
             try:
                 for block in self.source.blocks():

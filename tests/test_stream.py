@@ -229,8 +229,18 @@ def test_a_failing_sink_stops_the_performance_and_closes_the_others():
 
 
 def test_paced_run_uses_the_control_thread_and_keeps_the_clock():
+    import gc
+
+    class FrozenCount(ListSink):
+        """Records how many objects are frozen out of garbage collection at each tick."""
+
+        def send(self, rotations, root_translation, time_s):
+            self.poses.append(gc.get_freeze_count())
+
     m = music(duration_s=2.0)
-    report, sink, _ = perform(None, source=ArraySource(m.y, sr=SR, play=False))
+    frozen = FrozenCount()
+    report, sink, _ = perform(None, source=ArraySource(m.y, sr=SR, play=False), sinks=[frozen])
+    assert min(frozen.poses) > 10_000 and gc.get_freeze_count() == 0  # frozen during the run only
     assert report.ticks == len(sink.poses) > 0
     # stream times of the ticks are on the control grid and cover the music
     times = np.array([p[0] for p in sink.poses])
