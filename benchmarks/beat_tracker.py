@@ -1,24 +1,35 @@
 """Benchmark the online beat tracker against madmom's online tracker and librosa's offline one.
 
-On the GTZAN excerpts of ``../shared/beat_dataset/gtzan_dev`` (and optionally the dance songs
-against their librosa offline beats) it prints, per tracker: mir_eval F-measure (70 ms window,
-beats before 5 s dropped), CMLt, AMLt, the median time from a matched beat to its emission, and
-the CPU time per second of audio. Online scores use, for each beat, ``max(time_s, emitted_s)``:
-a live dancer can act on nothing earlier.
+On the GTZAN excerpts of ``../shared/beat_dataset/gtzan_dev`` (and optionally dance songs) it
+prints, per tracker: mir_eval F-measure (70 ms window, beats before 5 s dropped), CMLt, AMLt, the
+median time from a matched beat to its emission, and the CPU time per second of audio. Online
+scores use, for each beat, ``max(time_s, emitted_s)``: a live dancer can act on nothing earlier.
 
-Honesty: the beat network was trained on part of gtzan_dev. ``--cv`` (default) scores each
-excerpt with the fold network that never saw it (``mdot_live/assets/beat_net_fold{0,1}.npz``);
-``--no-cv`` uses the shipped network, trained on all excerpts (in-sample, optimistic).
+Honesty:
+
+- The beat networks were trained on part of gtzan_dev: each excerpt is scored by the ensemble of
+  fold networks (``beat_net_fold{F}_seed{S}.npz``, one per seed) trained without its fold.
+- ``--singles`` also scores each fold network alone and the ensembles of the first k seeds (the
+  spread between training runs).
+- ``--tune`` chooses the filter settings (coordinate search over a small grid, mean F) on one
+  fold's excerpts and scores the other fold's with them ("cross-validated settings"); it also
+  reports the choice on all 40 excerpts, which is in-sample.
+- madmom runs as its ``DBNBeatTracker online`` program does: frames that end at the current
+  sample (``origin='online'``), 100 fps, forward DBN fed one activation at a time; a beat is
+  reported (and could be acted on) at the frame it is detected in. ``--madmom-centred`` adds the
+  earlier harness (centred frames, 23 ms of look-ahead), for comparison.
 
 Usage::
 
-    python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--block 1024]
-                                      [--lead 6] [--fold-dir DIR] [--no-cv]
+    python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--test-split]
+                                      [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3 4]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
+import json
 import sys
 import time
 from pathlib import Path
@@ -29,11 +40,23 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from mdot_live.beats import BeatActivationNet, OnlineBeatTracker, madmom_online_beats  # noqa: E402
-from mdot_live.features import FeatureConfig, load_audio, offline_beats  # noqa: E402
+from mdot_live.beats import (  # noqa: E402
+    N_SHIPPED_NETS, BeatActivationEnsemble, OnlineBeatTracker, madmom_online_beats)
+from mdot_live.features import FeatureConfig, StreamingFeatures, load_audio, offline_beats  # noqa: E402
 from mdot_live.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 
 WINDOW_S = 0.07
+
+# Filter settings searched by --tune (one at a time, two passes), starting from the tracker's defaults.
+# min_peak 0 is left out: it switches the "no beat" state off (white noise then gives beats).
+GRID = {
+    "observation_lambda": [8, 12, 16, 24],
+    "transition_lambda": [30.0, 60.0, 100.0, 200.0],
+    "jump_probability": [1e-6, 1e-5, 1e-4],
+    "tempo_prior_bpm": [None, 100.0, 120.0],
+    "min_peak": [0.03, 0.05, 0.1],
+    "lead_frames": [0, 1, 2],
+}
 
 
 def score(reference_s: np.ndarray, act_s: np.ndarray, emitted_s: np.ndarray | None) -> dict:
@@ -53,32 +76,240 @@ def score(reference_s: np.ndarray, act_s: np.ndarray, emitted_s: np.ndarray | No
     return out
 
 
-def run_ours(y: np.ndarray, config: FeatureConfig, net: BeatActivationNet, block: int,
-             lead_frames: int = 0) -> tuple[list, float]:
-    tracker = OnlineBeatTracker(config, activation=net, lead_frames=lead_frames)
+def score_events(reference_s: np.ndarray, events: list) -> dict:
+    act = np.array([max(e.time_s, e.emitted_s) for e in events])
+    return score(reference_s, act, np.array([e.emitted_s for e in events]))
+
+
+class Replay:
+    """Cached activations handed to the tracker as its network (filter settings cost nothing to vary)."""
+
+    def __init__(self, activation: np.ndarray, feature_config: FeatureConfig) -> None:
+        self.activation = activation
+        self.feature_config = feature_config
+        self.reset()
+
+    def reset(self) -> None:
+        self._i = 0
+
+    def push(self, frames: np.ndarray) -> np.ndarray:
+        out = self.activation[self._i : self._i + len(frames)]
+        self._i += len(frames)
+        return out
+
+
+def stream_frames(y: np.ndarray, config: FeatureConfig, block: int) -> tuple[np.ndarray, float]:
+    """Feature frames of ``y`` streamed in ``block``-sample blocks, and the CPU seconds it took."""
     t0 = time.process_time()
-    events = []
-    for i in range(0, len(y), block):
-        events += tracker.push_audio(y[i : i + block])
+    sf = StreamingFeatures(config)
+    frames = [sf.push(y[i : i + block]) for i in range(0, len(y), block)]
+    return np.concatenate(frames), time.process_time() - t0
+
+
+def activations(ensemble: BeatActivationEnsemble, frames: np.ndarray, block_frames: int) -> tuple[np.ndarray, float]:
+    """Each network's activations (K, n), pushed in blocks as a stream would, and the CPU seconds."""
+    e = ensemble.__copy__()
+    t0 = time.process_time()
+    out = [e.push_each(frames[i : i + block_frames]) for i in range(0, len(frames), block_frames)]
+    return np.concatenate(out, axis=1), time.process_time() - t0
+
+
+def track(frames: np.ndarray, act: np.ndarray, config: FeatureConfig, settings: dict) -> tuple[list, float]:
+    """The tracker's events over ``frames`` with activation ``act``, and the filter's CPU seconds."""
+    tracker = OnlineBeatTracker(config, activation=Replay(act, config), **settings)
+    t0 = time.process_time()
+    events = tracker.push(frames)
     return events, time.process_time() - t0
+
+
+def madmom_beats(y44: np.ndarray, *, centred: bool = False) -> list:
+    """madmom online as documented (causal frames), or with the earlier centred frames."""
+    if centred:
+        return madmom_online_beats(y=y44, sr=44100, origin="offline")
+    return madmom_online_beats(y=y44, sr=44100)
 
 
 def fold_of(clips: list[Path]) -> dict[str, int]:
     """The fold of each excerpt, as training/train_beat_net.py splits them."""
-    sys.path.insert(0, str(ROOT / "training"))
-    from train_beat_net import gtzan_clips
+    from training.train_beat_net import gtzan_clips
 
     return {name: fold for name, _, _, fold in gtzan_clips(clips[0].parent)}
 
 
-def summarise(rows: dict[str, list[dict]], cpu: dict[str, float], audio_s: float, title: str) -> None:
+def summarise(rows: dict[str, list[dict]], cpu: dict[str, float | None], audio_s: float, title: str) -> None:
     print(f"\n{title}: {len(next(iter(rows.values())))} clips, {audio_s:.0f} s of audio")
-    print(f"{'tracker':28s} {'F':>6s} {'CMLt':>6s} {'AMLt':>6s} {'delay_ms':>9s} {'cpu_ms/s':>9s}")
+    print(f"{'tracker':56s} {'F':>6s} {'CMLt':>6s} {'AMLt':>6s} {'delay_ms':>9s} {'cpu_ms/s':>9s}")
     for name, r in rows.items():
         delays = np.concatenate([np.asarray(x["delays"], dtype=float) for x in r]) if r else np.zeros(0)
         delay = f"{1000 * np.median(delays):9.1f}" if delays.size else f"{'n/a':>9s}"
-        print(f"{name:28s} {np.mean([x['F'] for x in r]):6.3f} {np.mean([x['CMLt'] for x in r]):6.3f} "
-              f"{np.mean([x['AMLt'] for x in r]):6.3f} {delay} {1000 * cpu[name] / audio_s:9.2f}")
+        c = cpu.get(name)
+        cpu_txt = f"{1000 * c / audio_s:9.2f}" if c is not None else f"{'n/a':>9s}"
+        print(f"{name:56s} {np.mean([x['F'] for x in r]):6.3f} {np.mean([x['CMLt'] for x in r]):6.3f} "
+              f"{np.mean([x['AMLt'] for x in r]):6.3f} {delay} {cpu_txt}")
+
+
+def _key(settings: dict) -> str:
+    return json.dumps(settings, sort_keys=True)
+
+
+def tune(clips: list[dict], config: FeatureConfig, start: dict, cache: dict) -> dict:
+    """Coordinate search over :data:`GRID` (two passes) maximising the mean F of ``clips``."""
+
+    def mean_f(settings: dict) -> float:
+        fs = []
+        for c in clips:
+            k = (c["name"], _key(settings))
+            if k not in cache:
+                events, _ = track(c["frames"], c["mean_act"], config, settings)
+                cache[k] = score_events(c["ref"], events)["F"]
+            fs.append(cache[k])
+        return float(np.mean(fs))
+
+    best = dict(start)
+    best_f = mean_f(best)
+    for _ in range(2):
+        for name, values in GRID.items():
+            for v in values:
+                trial = {**best, name: v}
+                f = mean_f(trial)
+                if f > best_f + 1e-9:
+                    best, best_f = trial, f
+    return best
+
+
+def dance_items(config: FeatureConfig) -> dict[str, dict]:
+    """Dance songs with their level-fixed offline beats, as the beat networks' training sees them."""
+    from training.train_beat_net import prepare
+
+    return {it["name"]: it for it in prepare(config, verbose=False)
+            if it["source"] in ("dance", "dance_test", "dance_off_level")}
+
+
+def phase_profile(reference_s: np.ndarray, events: list) -> tuple[float, float, int]:
+    """Share of beats (acted-on times) within 10 % of an interval of a reference beat, share near
+    the half-way point between two (off-beat eighths), and the number of gaps > 1.5 median intervals."""
+    t = np.array([max(e.time_s, e.emitted_s) for e in events])
+    i = np.searchsorted(reference_s, t) - 1
+    ok = (i >= 0) & (i < len(reference_s) - 1)
+    ph = (t[ok] - reference_s[i[ok]]) / (reference_s[i[ok] + 1] - reference_s[i[ok]])
+    on = float(np.mean((ph < 0.1) | (ph > 0.9))) if ph.size else float("nan")
+    half = float(np.mean(np.abs(ph - 0.5) < 0.1)) if ph.size else float("nan")
+    gaps = int(np.sum(np.diff(t) > 1.5 * np.median(np.diff(t)))) if len(t) > 2 else 0
+    return on, half, gaps
+
+
+def split_test_songs() -> list[str]:
+    import yaml
+
+    split = yaml.safe_load((ROOT / "configs" / "split.yaml").read_text())
+    return sorted(n for names in split["test"].values() for n in names)
+
+
+def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) -> bool:
+    """Score ours (fold ensembles), madmom online and librosa on gtzan_dev; False without the data."""
+    root = shared_beat_dataset()
+    if root is None or not (root / "gtzan_dev").is_dir():
+        print("beat dataset not found (../shared/beat_dataset/gtzan_dev)", file=sys.stderr)
+        return False
+    paths = sorted((root / "gtzan_dev").glob("*.flac"))[: args.limit]
+    folds = fold_of(paths)
+    from training.train_beat_net import fold_net_name
+
+    ens = {f: BeatActivationEnsemble.load([args.fold_dir / fold_net_name(f, s) for s in args.seeds])
+           for f in sorted(set(folds.values()))}
+    default: dict = {}
+    K = len(args.seeds)
+    ours = f"ours, ensemble of {K} (shipped settings)"
+    rows: dict[str, list[dict]] = {ours: []}
+    cpu: dict[str, float | None] = {ours: 0.0}
+    if args.lead:
+        lead_name = f"ours, ensemble of {K}, {args.lead} frames ahead"
+        rows[lead_name], cpu[lead_name] = [], 0.0
+    clips = []
+    audio_s = 0.0
+    t_start = time.time()
+    for path in paths:
+        ref = np.loadtxt(path.with_suffix(".beats"), ndmin=2)[:, 0]
+        y = load_audio(path, sr=config.sr)
+        audio_s += len(y) / config.sr
+        frames, t_feat = stream_frames(y, config, args.block)
+        act, t_net = activations(ens[folds[path.stem]], frames, block_frames)
+        c = {"name": path.stem, "fold": folds[path.stem], "ref": ref, "frames": frames, "act": act,
+             "mean_act": act.mean(axis=0), "t_front": t_feat + t_net, "n": len(y)}
+        clips.append(c)
+        events, t = track(frames, c["mean_act"], config, default)
+        rows[ours].append(score_events(ref, events))
+        cpu[ours] += t_feat + t_net + t
+        if args.lead:
+            events, t = track(frames, c["mean_act"], config, {"lead_frames": args.lead})
+            rows[lead_name].append(score_events(ref, events))
+            cpu[lead_name] += t_feat + t_net + t
+    print(f"ours: {len(clips)} clips tracked ({time.time() - t_start:.0f} s)", flush=True)
+
+    if args.singles:
+        for j, s in enumerate(args.seeds):
+            name = f"  single net, seed {s}"
+            rows[name], cpu[name] = [], 0.0
+            for c in clips:
+                events, t = track(c["frames"], c["act"][j], config, default)
+                rows[name].append(score_events(c["ref"], events))
+                cpu[name] = None
+        for k in range(2, K):
+            name = f"  ensemble of seeds {args.seeds[:k]}"
+            rows[name], cpu[name] = [], None
+            for c in clips:
+                events, _ = track(c["frames"], c["act"][:k].mean(axis=0), config, default)
+                rows[name].append(score_events(c["ref"], events))
+        singles = [np.mean([x["F"] for x in rows[f"  single net, seed {s}"]]) for s in args.seeds]
+        print(f"single nets: F mean {np.mean(singles):.3f}, sd {np.std(singles, ddof=1) if K > 1 else 0:.3f}, "
+              f"range {min(singles):.3f}-{max(singles):.3f}", flush=True)
+
+    if args.tune:
+        cache: dict = {}
+        chosen = {}
+        for f in sorted(set(folds.values())):
+            chosen[f] = tune([c for c in clips if c["fold"] == f], config, default, cache)
+            print(f"settings chosen on fold {f}: {chosen[f]}", flush=True)
+        chosen_all = tune(clips, config, default, cache)
+        print(f"settings chosen on all excerpts (in-sample): {chosen_all}", flush=True)
+        name = f"ours, ensemble of {K}, settings from the other fold"
+        name_all = f"ours, ensemble of {K}, settings tuned on all (in-sample)"
+        rows[name], cpu[name], rows[name_all], cpu[name_all] = [], 0.0, [], 0.0
+        for c in clips:
+            other = [f for f in chosen if f != c["fold"]][0]
+            events, t = track(c["frames"], c["mean_act"], config, chosen[other])
+            rows[name].append(score_events(c["ref"], events))
+            cpu[name] += c["t_front"] + t
+            events, t = track(c["frames"], c["mean_act"], config, chosen_all)
+            rows[name_all].append(score_events(c["ref"], events))
+            cpu[name_all] += c["t_front"] + t
+
+    others = ([] if args.skip_madmom else ["madmom online"]) + (["madmom, centred frames (old harness)"]
+                                                                 if args.madmom_centred else [])
+    for n in others + ["librosa offline"]:
+        rows[n], cpu[n] = [], 0.0
+    for i, (path, c) in enumerate(zip(paths, clips)):
+        if not args.skip_madmom:
+            y44 = load_audio(path, sr=44100)
+            t0 = time.process_time()
+            mm = madmom_beats(y44)
+            cpu["madmom online"] += time.process_time() - t0
+            rows["madmom online"].append(score_events(c["ref"], mm))
+            if args.madmom_centred:
+                t0 = time.process_time()
+                mm = madmom_beats(y44, centred=True)
+                cpu[others[-1]] += time.process_time() - t0
+                rows[others[-1]].append(score_events(c["ref"], mm))
+        y22 = load_audio(path, sr=22050)
+        t0 = time.process_time()
+        lb = offline_beats(y=y22, sr=22050)
+        cpu["librosa offline"] += time.process_time() - t0
+        rows["librosa offline"].append(score(c["ref"], lb, None))
+        short = {ours: "ours", "madmom online": "madmom", "librosa offline": "librosa"}
+        print(f"  {path.stem:16s} " + "  ".join(f"{short.get(n, 'centred')} {rows[n][i]['F']:.2f}"
+                                                for n in [ours] + others + ["librosa offline"]), flush=True)
+    summarise(rows, cpu, audio_s, "gtzan_dev (70 ms F-measure after 5 s)")
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,93 +317,90 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--limit", type=int, default=None, help="only the first N excerpts")
+    parser.add_argument("--no-gtzan", action="store_true", help="only the dance songs")
     parser.add_argument("--skip-madmom", action="store_true")
+    parser.add_argument("--madmom-centred", action="store_true",
+                        help="also run madmom with centred frames (the earlier, non-causal harness)")
     parser.add_argument("--dance", type=int, default=0,
-                        help="also score up to N held-out dance songs (first 60 s) against librosa's offline beats")
+                        help="also score up to N held-out dance songs (first 60 s) against their level-fixed offline beats")
+    parser.add_argument("--test-split", action="store_true",
+                        help="also score the generator's test-split songs (danced span) per song; phase "
+                             "profile (on-beat, half-beat shares, gaps) of the lead-frames beats the live path uses")
     parser.add_argument("--block", type=int, default=1024, help="audio block size for our tracker")
     parser.add_argument("--lead", type=int, default=6,
                         help="also score ours announcing beats this many frames ahead (the live path's 0.12 s)")
     parser.add_argument("--fold-dir", type=Path, default=ASSET_DIR,
-                        help="folder of beat_net_fold{0,1}.npz (e.g. from train_beat_net.py --only folds --out-dir)")
-    parser.add_argument("--no-cv", dest="cv", action="store_false", help="score with the shipped net")
+                        help="folder of beat_net_fold{F}_seed{S}.npz (train_beat_net.py --only folds --out-dir)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(N_SHIPPED_NETS)))
+    parser.add_argument("--singles", action="store_true", help="also score each fold network alone")
+    parser.add_argument("--tune", action="store_true", help="cross-validate the filter settings across the folds")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
 
-    root = shared_beat_dataset()
-    if root is None or not (root / "gtzan_dev").is_dir():
-        print("beat dataset not found (../shared/beat_dataset/gtzan_dev)", file=sys.stderr)
-        return 1
-    clips = sorted((root / "gtzan_dev").glob("*.flac"))[: args.limit]
     config = FeatureConfig()
-    folds = fold_of(clips)
-    if args.cv:
-        nets = {f: BeatActivationNet.load(args.fold_dir / f"beat_net_fold{f}.npz") for f in set(folds.values())}
-        ours_name = "ours (held-out fold net)"
-    else:
-        shipped = BeatActivationNet.load()
-        nets = {f: shipped for f in set(folds.values())}
-        ours_name = "ours (shipped net, in-sample)"
-    lead_name = f"ours, {args.lead} frames ahead"
-    names = [ours_name] + ([lead_name] if args.lead else []) + ([] if args.skip_madmom else ["madmom online"])
-    names += ["librosa offline"]
-    rows: dict[str, list[dict]] = {n: [] for n in names}
-    cpu = dict.fromkeys(names, 0.0)
-    audio_s = 0.0
-    for clip in clips:
-        ref = np.loadtxt(clip.with_suffix(".beats"), ndmin=2)[:, 0]
-        y = load_audio(clip, sr=config.sr)
-        audio_s += len(y) / config.sr
-        events, t = run_ours(y, config, nets[folds[clip.stem]], args.block)
-        cpu[ours_name] += t
-        act = np.array([max(e.time_s, e.emitted_s) for e in events])
-        rows[ours_name].append(score(ref, act, np.array([e.emitted_s for e in events])))
-        if args.lead:
-            events, t = run_ours(y, config, nets[folds[clip.stem]], args.block, lead_frames=args.lead)
-            cpu[lead_name] += t
-            act = np.array([max(e.time_s, e.emitted_s) for e in events])
-            rows[lead_name].append(score(ref, act, np.array([e.emitted_s for e in events])))
-        if not args.skip_madmom:
-            y44 = load_audio(clip, sr=44100)
-            t0 = time.process_time()
-            mm = madmom_online_beats(y=y44, sr=44100)
-            cpu["madmom online"] += time.process_time() - t0
-            act = np.array([max(e.time_s, e.emitted_s) for e in mm])
-            rows["madmom online"].append(score(ref, act, np.array([e.emitted_s for e in mm])))
-        y22 = load_audio(clip, sr=22050)
-        t0 = time.process_time()
-        lb = offline_beats(y=y22, sr=22050)
-        cpu["librosa offline"] += time.process_time() - t0
-        rows["librosa offline"].append(score(ref, lb, None))
-        print(f"  {clip.stem:16s} " + "  ".join(f"{n.split()[0]} {rows[n][-1]['F']:.2f}" for n in names), flush=True)
-    summarise(rows, cpu, audio_s, "gtzan_dev (70 ms F-measure after 5 s)")
+    block_frames = max(1, round(args.block / config.hop_length))
+    if not args.no_gtzan and not gtzan(args, config, block_frames):
+        return 1
 
-    if args.dance:
-        from train_beat_net import dance_songs
-
+    if args.dance or args.test_split:
+        shipped = BeatActivationEnsemble.load()
+        settings: dict = {}  # the tracker's defaults: what the product runs
+        items = dance_items(config)
         dance = shared_dance_dataset()
-        songs = [(n, p) for n, p, held_out in dance_songs(dance) if held_out][: args.dance] if dance else []
-        shipped = BeatActivationNet.load()
-        dnames = ["ours (shipped net)"] + ([] if args.skip_madmom else ["madmom online"])
+    if args.dance:
+        from training.train_beat_net import dance_songs
+
+        songs = [n for n, _, held_out in dance_songs(dance) if held_out][: args.dance]
+        dnames = [f"ours, shipped ensemble of {len(shipped)}"] + ([] if args.skip_madmom else ["madmom online"])
         drows: dict[str, list[dict]] = {n: [] for n in dnames}
-        dcpu = dict.fromkeys(dnames, 0.0)
+        dcpu: dict[str, float | None] = dict.fromkeys(dnames, 0.0)
         dur = 0.0
-        for name, song in songs:
-            y = load_audio(song, sr=config.sr, duration_s=60.0)
+        for name in songs:
+            y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=60.0)
             dur += len(y) / config.sr
-            ref = offline_beats(y=load_audio(song, sr=22050, duration_s=60.0), sr=22050)
-            events, t = run_ours(y, config, shipped, args.block)
-            dcpu[dnames[0]] += t
-            act = np.array([max(e.time_s, e.emitted_s) for e in events])
-            drows[dnames[0]].append(score(ref, act, np.array([e.emitted_s for e in events])))
+            ref = items[name]["beats_s"]
+            ref = ref[ref <= len(y) / config.sr]
+            frames, t_feat = stream_frames(y, config, args.block)
+            act, t_net = activations(shipped, frames, block_frames)
+            events, t = track(frames, act.mean(axis=0), config, settings)
+            dcpu[dnames[0]] += t_feat + t_net + t
+            drows[dnames[0]].append(score_events(ref, events))
             if not args.skip_madmom:
                 t0 = time.process_time()
-                mm = madmom_online_beats(y=load_audio(song, sr=44100, duration_s=60.0), sr=44100)
+                mm = madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=60.0))
                 dcpu["madmom online"] += time.process_time() - t0
-                act = np.array([max(e.time_s, e.emitted_s) for e in mm])
-                drows["madmom online"].append(score(ref, act, np.array([e.emitted_s for e in mm])))
-            print(f"  {name:16s} " + "  ".join(f"{n.split()[0]} {drows[n][-1]['F']:.2f}" for n in dnames), flush=True)
+                drows["madmom online"].append(score_events(ref, mm))
+            print(f"  {name:16s} " + "  ".join(f"{n.split(',')[0]} {drows[n][-1]['F']:.2f}" for n in dnames), flush=True)
         if songs:
-            summarise(drows, dcpu, dur, "held-out dance songs vs librosa offline beats (first 60 s)")
+            summarise(drows, dcpu, dur, "held-out dance songs vs level-fixed librosa beats (first 60 s)")
+    if args.test_split:
+        print(f"\ntest-split songs, danced span, vs level-fixed librosa beats (settings {settings})")
+        print(f"{'song':12s} {'trained on':>10s} {'ref ibi_s':>9s} {'ours F':>7s} {'ours ibi':>8s} "
+              f"{'lead ' + str(args.lead) + ' F':>9s} {'on-beat':>7s} {'half':>5s} {'gaps':>4s}"
+              + ("" if args.skip_madmom else f" {'madmom F':>9s} {'mm ibi':>7s}"))
+        for name in split_test_songs():
+            conf = json.loads((dance / name / "config.json").read_text())
+            start_s, end_s = conf["start_position"] / 25.0, conf["end_position"] / 25.0
+            y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=end_s)
+            it = items[name]
+            ref = it["beats_s"][(it["beats_s"] >= start_s) & (it["beats_s"] <= end_s)]
+            frames, _ = stream_frames(y, config, args.block)
+            act, _ = activations(shipped, frames, block_frames)
+
+            def in_span(events):
+                return [e for e in events if start_s <= max(e.time_s, e.emitted_s) <= end_s]
+
+            ev0 = in_span(track(frames, act.mean(axis=0), config, settings)[0])
+            ev6 = in_span(track(frames, act.mean(axis=0), config, {**settings, "lead_frames": args.lead})[0])
+            ibi = np.median(np.diff([e.time_s for e in ev0])) if len(ev0) > 1 else float("nan")
+            line = (f"{name:12s} {it['source'] == 'dance'!s:>10s} {np.median(np.diff(ref)):9.3f} "
+                    f"{score_events(ref, ev0)['F']:7.2f} {ibi:8.3f} {score_events(ref, ev6)['F']:9.2f}"
+                    + " {:7.2f} {:5.2f} {:4d}".format(*phase_profile(ref, ev6)))
+            if not args.skip_madmom:
+                mm = in_span(madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=end_s)))
+                mibi = np.median(np.diff([e.time_s for e in mm])) if len(mm) > 1 else float("nan")
+                line += f" {score_events(ref, mm)['F']:9.2f} {mibi:7.3f}"
+            print(line, flush=True)
     return 0
 
 

@@ -2,8 +2,9 @@
 
 Pipeline, one feature frame (50 fps) at a time, never looking ahead:
 
-1. Beat activation ``a_t`` in [0, 1]: a small GRU network (:class:`BeatActivationNet`, weights in
-   ``mdot_live/assets/beat_net.npz``, trained by ``training/train_beat_net.py``) reads the shared
+1. Beat activation ``a_t`` in [0, 1]: the mean of an ensemble of small GRU networks
+   (:class:`BeatActivationEnsemble` of :class:`BeatActivationNet`, weights in
+   ``mdot_live/assets/beat_net_seed*.npz``, trained by ``training/train_beat_net.py``) reads the shared
    feature frames (MFCC, delta, chroma, onset strength). When only onset strength is available the
    tracker normalises it adaptively instead.
 2. Tempo and phase: a forward (filtering) pass of the bar-pointer hidden Markov model of
@@ -42,9 +43,11 @@ from mdot_live.errors import CheckpointError
 from mdot_live.features import FeatureConfig, StreamingFeatures
 from mdot_live.paths import ASSET_DIR
 
-__all__ = ["BeatActivationNet", "BeatEvent", "OnlineBeatTracker", "DEFAULT_BEAT_NET"]
+__all__ = ["BeatActivationEnsemble", "BeatActivationNet", "BeatEvent", "OnlineBeatTracker", "DEFAULT_BEAT_NETS"]
 
-DEFAULT_BEAT_NET = ASSET_DIR / "beat_net.npz"
+N_SHIPPED_NETS = 4
+#: The shipped ensemble: networks trained on all the beat data with seeds 0..N-1.
+DEFAULT_BEAT_NETS = tuple(ASSET_DIR / f"beat_net_seed{s}.npz" for s in range(N_SHIPPED_NETS))
 
 
 @dataclass(frozen=True)
@@ -82,12 +85,12 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 class BeatActivationNet:
-    """Causal beat activation from feature frames: input layer, one GRU layer, sigmoid output.
+    """Weights of one causal beat-activation network: input layer, one GRU layer, sigmoid output.
 
     ``x_t = [f_t, f_t - f_{t-2}]`` (feature frame and its change over two frames) is standardised,
     mapped by a dense tanh layer, fed to a GRU (PyTorch's gate equations) and read out as
     ``a_t = sigmoid(w·h_t + b)``. Pure numpy at inference; streaming state is the GRU state and the
-    last two frames.
+    last two frames. A single network is the ensemble of one (:class:`BeatActivationEnsemble`).
 
     Parameters
     ----------
@@ -105,33 +108,29 @@ class BeatActivationNet:
         if missing:
             raise CheckpointError(f"beat network weights lack {missing}")
         self.feature_config = FeatureConfig.from_dict(json.loads(str(weights["feature_config"])))
-        p = {k: np.asarray(weights[k], dtype=np.float64) for k in self.KEYS}
-        self._scale = 1.0 / p["std"]
-        self._mean = p["mean"]
-        self._w_in_t = p["w_in"].T.copy()
-        self._b_in = p["b_in"]
-        self._w_ih_t = p["w_ih"].T.copy()
-        self._b_ih = p["b_ih"]
-        self._w_hh_t = p["w_hh"].T.copy()
-        self._b_hh = p["b_hh"]
-        self._w_out = p["w_out"].reshape(-1)
-        self._b_out = float(np.asarray(p["b_out"]).reshape(-1)[0])
-        self.hidden_size = self._w_hh_t.shape[0]
-        dim = self.feature_config.dim
-        if self._mean.shape != (2 * dim,) or self._w_in_t.shape[0] != 2 * dim:
-            raise CheckpointError(f"beat network expects {self._mean.shape} inputs, features give {2 * dim}")
-        self.reset()
+        self.params = {k: np.asarray(weights[k], dtype=np.float64) for k in self.KEYS}
+        p = self.params
+        self.hidden_size = p["w_hh"].shape[1]
+        dim = 2 * self.feature_config.dim
+        h = self.hidden_size
+        shapes = {"mean": (dim,), "std": (dim,), "w_in": (h, dim), "b_in": (h,), "w_ih": (3 * h, h),
+                  "b_ih": (3 * h,), "w_hh": (3 * h, h), "b_hh": (3 * h,), "w_out": (1, h), "b_out": (1,)}
+        wrong = {k: p[k].shape for k, shape in shapes.items() if p[k].shape != shape}
+        if wrong:
+            raise CheckpointError(f"beat network weights have shapes {wrong}; with {dim} inputs and "
+                                  f"hidden size {h} they must be {[shapes[k] for k in wrong]}")
+        self._run = _StackedGRU([self])
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "BeatActivationNet":
-        """Load weights (default: the shipped ``mdot_live/assets/beat_net.npz``).
+    def load(cls, path: str | Path) -> "BeatActivationNet":
+        """Load one network's weights from an ``.npz`` file.
 
         Raises
         ------
         CheckpointError
             The file is missing, unreadable or lacks a weight.
         """
-        path = Path(path) if path is not None else DEFAULT_BEAT_NET
+        path = Path(path)
         if not path.is_file():
             raise CheckpointError(f"beat network weights not found: {path}")
         try:
@@ -141,13 +140,14 @@ class BeatActivationNet:
             raise CheckpointError(f"cannot read beat network weights {path}: {exc}") from exc
         try:
             return cls(weights)
-        except (ValueError, KeyError) as exc:
+        except CheckpointError as exc:
+            raise CheckpointError(f"bad beat network weights {path}: {exc}") from exc
+        except (ValueError, KeyError, IndexError) as exc:
             raise CheckpointError(f"bad beat network weights {path}: {exc}") from exc
 
     def reset(self) -> None:
         """Forget the stream (GRU state and frame history)."""
-        self._h = np.zeros(self.hidden_size)
-        self._hist: np.ndarray | None = None  # the last two frames
+        self._run.reset()
 
     def push(self, frames: np.ndarray) -> np.ndarray:
         """Activations of new feature frames.
@@ -160,27 +160,131 @@ class BeatActivationNet:
         -------
         activation : np.ndarray, shape (n,), in [0, 1]
         """
+        return self._run.push(frames)[0]
+
+    def __copy__(self) -> "BeatActivationNet":
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new._run = self._run.fresh()
+        return new
+
+
+class BeatActivationEnsemble:
+    """Mean activation of several beat networks trained on the same features (e.g. other seeds).
+
+    ``a_t = (1/K) Σ_k a_t^(k)``, as madmom averages its networks. The K GRUs run as one stacked
+    recurrence, so an ensemble costs much less than K separate networks.
+
+    Parameters
+    ----------
+    nets : sequence of BeatActivationNet
+        At least one; all with the same feature config and hidden size.
+    """
+
+    def __init__(self, nets) -> None:
+        nets = list(nets)
+        if not nets:
+            raise ValueError("a beat network ensemble needs at least one network")
+        self.nets = nets
+        self.feature_config = nets[0].feature_config
+        self._run = _StackedGRU(nets)
+
+    @classmethod
+    def load(cls, paths=None) -> "BeatActivationEnsemble":
+        """Load the networks in ``paths`` (default: the shipped :data:`DEFAULT_BEAT_NETS`).
+
+        Raises
+        ------
+        CheckpointError
+            A file is missing, unreadable or lacks a weight, or the networks do not fit together.
+        """
+        paths = [Path(p) for p in (DEFAULT_BEAT_NETS if paths is None else paths)]
+        if not paths:
+            raise CheckpointError("no beat network files given")
+        nets = [BeatActivationNet.load(p) for p in paths]
+        for p, net in zip(paths, nets):
+            if net.feature_config != nets[0].feature_config or net.hidden_size != nets[0].hidden_size:
+                raise CheckpointError(f"beat network {p} does not match {paths[0]} (feature config or "
+                                      f"hidden size {net.hidden_size} vs {nets[0].hidden_size})")
+        return cls(nets)
+
+    def __len__(self) -> int:
+        return len(self.nets)
+
+    def reset(self) -> None:
+        """Forget the stream."""
+        self._run.reset()
+
+    def push_each(self, frames: np.ndarray) -> np.ndarray:
+        """Each network's activations of new frames, shape (K, n)."""
+        return self._run.push(frames)
+
+    def push(self, frames: np.ndarray) -> np.ndarray:
+        """Mean activation of new feature frames ``(n, dim)``, shape (n,), in [0, 1]."""
+        return self.push_each(frames).mean(axis=0)
+
+    def __copy__(self) -> "BeatActivationEnsemble":
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new._run = self._run.fresh()
+        return new
+
+
+class _StackedGRU:
+    """K beat networks of one hidden size run side by side on the same frames (streaming state)."""
+
+    def __init__(self, nets) -> None:
+        sizes = {n.hidden_size for n in nets}
+        if len(sizes) != 1:
+            raise CheckpointError(f"beat networks of an ensemble differ in hidden size: {sorted(sizes)}")
+        P = [n.params for n in nets]
+        self.hidden_size = sizes.pop()
+        self._mean = np.stack([p["mean"] for p in P])  # (K, D)
+        self._scale = np.stack([1.0 / p["std"] for p in P])
+        self._w_in_t = np.stack([p["w_in"].T for p in P])  # (K, D, H)
+        self._b_in = np.stack([p["b_in"] for p in P])[:, None]  # (K, 1, H)
+        self._w_ih_t = np.stack([p["w_ih"].T for p in P])  # (K, H, 3H)
+        self._b_ih = np.stack([p["b_ih"] for p in P])[:, None]
+        self._w_hh_t = np.stack([p["w_hh"].T for p in P])  # (K, H, 3H)
+        self._b_hh = np.stack([p["b_hh"] for p in P])[:, None]  # (K, 1, 3H)
+        self._w_out = np.stack([p["w_out"].reshape(-1) for p in P])  # (K, H)
+        self._b_out = np.array([float(p["b_out"].reshape(-1)[0]) for p in P])  # (K,)
+        self.reset()
+
+    def fresh(self) -> "_StackedGRU":
+        """The same weights with a new stream state."""
+        new = copy.copy(self)
+        new.reset()
+        return new
+
+    def reset(self) -> None:
+        self._h = np.zeros((len(self._mean), 1, self.hidden_size))
+        self._hist: np.ndarray | None = None  # the last two frames
+
+    def push(self, frames: np.ndarray) -> np.ndarray:
         frames = np.asarray(frames, dtype=np.float64)
+        K = len(self._mean)
         if len(frames) == 0:
-            return np.zeros(0)
+            return np.zeros((K, 0))
         if self._hist is None:
             self._hist = np.repeat(frames[:1], 2, axis=0)
         both = np.concatenate([self._hist, frames])
         self._hist = both[-2:]
-        x = np.concatenate([frames, frames - both[:-2]], axis=1)
-        u = np.tanh(((x - self._mean) * self._scale) @ self._w_in_t + self._b_in)
-        gi = u @ self._w_ih_t + self._b_ih  # (n, 3H): r, z, n gates from the input
+        x = np.concatenate([frames, frames - both[:-2]], axis=1)  # (n, D)
+        u = np.tanh(((x[None] - self._mean[:, None]) * self._scale[:, None]) @ self._w_in_t + self._b_in)
+        gi = u @ self._w_ih_t + self._b_ih  # (K, n, 3H): r, z, n gates from the input
         H = self.hidden_size
-        h = self._h
-        out = np.empty((len(frames), H))
+        h = self._h  # (K, 1, H)
+        out = np.empty((K, len(frames), H))
         for t in range(len(frames)):
-            gh = h @ self._w_hh_t + self._b_hh
-            rz = _sigmoid(gi[t, : 2 * H] + gh[: 2 * H])
-            n = np.tanh(gi[t, 2 * H :] + rz[:H] * gh[2 * H :])
-            h = n + rz[H:] * (h - n)
-            out[t] = h
+            gh = h @ self._w_hh_t + self._b_hh  # (K, 1, 3H)
+            g = gi[:, t : t + 1]
+            rz = _sigmoid(g[..., : 2 * H] + gh[..., : 2 * H])
+            n = np.tanh(g[..., 2 * H :] + rz[..., :H] * gh[..., 2 * H :])
+            h = n + rz[..., H:] * (h - n)
+            out[:, t] = h[:, 0]
         self._h = h
-        return _sigmoid(out @ self._w_out + self._b_out)
+        return _sigmoid(np.einsum("knh,kh->kn", out, self._w_out) + self._b_out[:, None])
 
 
 class _OnsetActivation:
@@ -363,9 +467,10 @@ class OnlineBeatTracker:
         with this config (default config when both this and ``onset_fps`` are omitted).
     onset_fps : float, optional
         Instead of frames, :meth:`push` receives onset-strength values at this rate.
-    activation : "net" or "onset" or BeatActivationNet, optional
-        With frames, the shipped network (default) or another one; "onset" uses the onset column
-        alone. With ``onset_fps`` only "onset" applies.
+    activation : "net" or "onset" or BeatActivationNet or BeatActivationEnsemble, optional
+        With frames, the shipped ensemble (default, :data:`DEFAULT_BEAT_NETS`) or other networks
+        (any object with their ``push(frames)``, ``reset()`` and ``feature_config``); "onset" uses
+        the onset column alone. With ``onset_fps`` only "onset" applies.
     min_bpm, max_bpm : float
         Tempo range.
     lead_frames : int
@@ -375,6 +480,10 @@ class OnlineBeatTracker:
     min_peak : float
         Activation peak (0..1) for a predicted beat to count as heard; with fewer than 2 of the
         last 3 heard the tracker is in its "no beat" state and withholds events.
+    late_frames : int
+        When the most probable state jumps across its beat (it was at most this many frames
+        before it and is now at most this many after), the beat is announced late instead of
+        dropped.
 
     Examples
     --------
@@ -389,7 +498,7 @@ class OnlineBeatTracker:
         feature_config: FeatureConfig | None = None,
         *,
         onset_fps: float | None = None,
-        activation: str | BeatActivationNet = "net",
+        activation: str | BeatActivationNet | BeatActivationEnsemble = "net",
         min_bpm: float = 55.0,
         max_bpm: float = 215.0,
         transition_lambda: float = 100.0,
@@ -399,6 +508,7 @@ class OnlineBeatTracker:
         tempo_prior_octaves: float = 1.0,
         lead_frames: int = 0,
         min_peak: float = 0.05,
+        late_frames: int = 3,
         latency_s: float | None = None,
     ) -> None:
         if onset_fps is not None and feature_config is not None:
@@ -409,10 +519,10 @@ class OnlineBeatTracker:
         if onset_fps is None and self.feature_config is None:
             self.feature_config = FeatureConfig()
         self.fps = float(onset_fps) if onset_fps is not None else self.feature_config.fps
-        if isinstance(activation, BeatActivationNet):
+        if not isinstance(activation, str):
             self._net = copy.copy(activation)  # own streaming state, shared weights
         elif activation == "net" and onset_fps is None:
-            self._net = BeatActivationNet.load()
+            self._net = BeatActivationEnsemble.load()
         elif activation == "onset":
             self._net = None
         else:
@@ -432,6 +542,7 @@ class OnlineBeatTracker:
         )
         self.lead_frames = int(lead_frames)
         self.min_peak = float(min_peak)
+        self.late_frames = int(late_frames)
         # Frame k is stamped at the end of its window: a beat first shows in the frame stamped up to
         # one hop after it, so on average half a frame earlier than the stamp.
         self.latency_s = 0.5 / self.fps if latency_s is None else float(latency_s)
@@ -570,7 +681,7 @@ class OnlineBeatTracker:
         prev_to_go, self._prev_to_go = self._prev_to_go, to_go
         if to_go <= self.lead_frames:
             beat_frame = k + to_go  # the frame whose stamp first follows the beat
-        elif prev_to_go <= self.lead_frames + 3 and interval - to_go <= 3:
+        elif prev_to_go <= self.lead_frames + self.late_frames and interval - to_go <= self.late_frames:
             # The best state jumped across its beat without passing through the lead window:
             # announce that beat late rather than drop it.
             beat_frame = k - (interval - to_go)
@@ -623,10 +734,13 @@ def _import_madmom():
     return madmom
 
 
-def madmom_online_beats(*, y: np.ndarray, sr: int) -> list[BeatEvent]:
+def madmom_online_beats(*, y: np.ndarray, sr: int, origin: str = "online") -> list[BeatEvent]:
     """madmom's online beat tracker (causal LSTM ensemble + forward DBN) over a whole signal.
 
-    madmom reports a beat at the frame it detects it (100 fps), so ``time_s == emitted_s``.
+    As its ``DBNBeatTracker online`` program runs it: 2048-sample frames that end at the current
+    sample (``origin='online'``, 100 fps), the 8 online LSTMs averaged, and the forward DBN fed
+    one activation at a time. A beat is reported at the frame it is detected in, so
+    ``time_s == emitted_s``.
 
     Parameters
     ----------
@@ -634,6 +748,9 @@ def madmom_online_beats(*, y: np.ndarray, sr: int) -> list[BeatEvent]:
         Mono audio (madmom's models expect 44100 Hz).
     sr : int
         Sample rate of ``y`` in Hz.
+    origin : str
+        Frame placement: "online" (causal, as madmom's online mode) or "offline" (frames centred
+        on their time stamp: 23 ms of look-ahead, so not a causal tracker).
 
     Returns
     -------
@@ -648,7 +765,10 @@ def madmom_online_beats(*, y: np.ndarray, sr: int) -> list[BeatEvent]:
     madmom = _import_madmom()
     from madmom.features.beats import DBNBeatTrackingProcessor, RNNBeatProcessor
 
-    act = RNNBeatProcessor(online=True)(madmom.audio.signal.Signal(np.asarray(y, dtype=np.float32), sample_rate=sr))
+    if origin not in ("online", "offline"):
+        raise ValueError(f"origin must be 'online' or 'offline', got {origin!r}")
+    signal = madmom.audio.signal.Signal(np.asarray(y, dtype=np.float32), sample_rate=sr)
+    act = RNNBeatProcessor(online=True, origin=origin)(signal)
     dbn = DBNBeatTrackingProcessor(fps=100, online=True)
     times: list[float] = []
     for a in act:

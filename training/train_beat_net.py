@@ -8,12 +8,15 @@ Honest evaluation: the GTZAN excerpts are split into two folds (two excerpts per
 ``--folds`` trains one network per fold on everything except that fold; the benchmark scores
 each excerpt with the network that never saw it. The shipped default network is trained on all.
 
+The tracker averages an ensemble of networks that differ only in their seed: run this once per
+seed (``beat_net_seed{S}.npz`` and ``beat_net_fold{F}_seed{S}.npz``).
+
 Usage::
 
-    python training/train_beat_net.py            # features cache + fold nets + default net
-    python training/train_beat_net.py --only all # just the default net
+    python training/train_beat_net.py --seed S            # features cache + fold nets + full net
+    python training/train_beat_net.py --only all --seed S # just the full-data net of seed S
 
-Runs on one thread in a few minutes (features are cached after the first run).
+About two minutes per network on one idle core (features are cached after the first run).
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# Run as a script, this folder heads sys.path and its modules would shadow the standard library's
+# (training/select.py); import them as the ``training`` package instead.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT / "training"]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
@@ -113,7 +119,11 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, verbose: bool = True) -
             if verbose and time.time() - t0 > 1:
                 print(f"  {name}: {len(d['frames'])} frames ({time.time() - t0:.0f} s)", flush=True)
             # Every fourth song is kept out of all training, for an honest check on dance music.
-            items.append({"name": name, "source": "dance_test" if held_out else "dance", "fold": -1, **d})
+            conf = json.loads((song.parent / "config.json").read_text())
+            span_s = (conf["start_position"] / 25.0, conf["end_position"] / 25.0)  # danced part, 25 fps frames
+            items.append({"name": name, "source": "dance_test" if held_out else "dance", "fold": -1,
+                          "span_s": span_s, **d})
+        fix_dance_beat_levels([i for i in items if i["source"] in ("dance", "dance_test")], config, verbose=verbose)
     rng = np.random.default_rng(1234)
     for i in range(n_synth):
         bpm = float(rng.uniform(60, 200))
@@ -156,6 +166,47 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, verbose: bool = True) -
         d = _cached(f"neg|{i}|{kind}|{cfg_key}", make)
         items.append({"name": f"{kind}{i}", "source": "negative", "fold": -1, **d})
     return items
+
+
+def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: bool = True) -> None:
+    """Bring dance songs that librosa tracked at twice (or half) their style's tempo to that level.
+
+    As data preparation does for the generator (``training.prepare._fix_beat_level``): per style,
+    the median over its songs of the median beat interval in the danced span is the reference; librosa counts several
+    waltzes at eighth notes, and training on those labels taught the network eighth-note beats in
+    some waltzes and quarter notes in the others. Intervals are measured in each item's danced
+    span ``span_s`` (seconds), as preparation does. A song tracked at another ratio (e.g. 3:4) is
+    marked ``source = "dance_off_level"`` and not trained on. Changes the items in place.
+    """
+    from training.dataset import style_of
+    from training.prepare import _fix_beat_level
+
+    span = {it["name"]: it["span_s"] for it in items}
+    ibi = {}
+    for it in items:
+        b = it["beats_s"][(it["beats_s"] >= span[it["name"]][0]) & (it["beats_s"] <= span[it["name"]][1])]
+        if len(b) > 4:
+            ibi[it["name"]] = float(np.median(np.diff(b)))
+    by_style: dict[str, list[float]] = {}
+    for name, v in ibi.items():
+        by_style.setdefault(style_of(name), []).append(v)
+    hint = {k: float(np.median(v)) for k, v in by_style.items()}
+    for it in items:
+        if it["name"] not in ibi:
+            continue
+        beats, fix = _fix_beat_level(it["beats_s"], start_s=span[it["name"]][0], end_s=span[it["name"]][1],
+                                     hint_s=hint[style_of(it["name"])], onset=it["frames"][:, config.onset_column],
+                                     onset_fps=config.fps)
+        if fix is not None:
+            it["beats_s"] = beats
+            if verbose:
+                print(f"  {it['name']}: beats {fix['action']} (median interval {fix['from_interval_s']:.3f} s, "
+                      f"style {hint[style_of(it['name'])]:.3f} s)", flush=True)
+        elif abs(np.log2(ibi[it["name"]] / hint[style_of(it["name"])])) > 0.25:
+            it["source"] = "dance_off_level"  # neither the style's level nor twice/half: not a label
+            if verbose:
+                print(f"  {it['name']}: left out (median interval {ibi[it['name']]:.3f} s, "
+                      f"style {hint[style_of(it['name'])]:.3f} s)", flush=True)
 
 
 SOURCE_WEIGHTS = {"gtzan": 0.15, "gtzan_aug": 0.3, "dance": 0.3, "synth": 0.15, "negative": 0.1}
@@ -256,6 +307,16 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
     }
 
 
+def net_name(seed: int) -> str:
+    """File name of the network trained on all the data with ``seed`` (one of the shipped ensemble)."""
+    return f"beat_net_seed{seed}.npz"
+
+
+def fold_net_name(fold: int, seed: int) -> str:
+    """File name of the network trained without GTZAN fold ``fold``, with ``seed``."""
+    return f"beat_net_fold{fold}_seed{seed}.npz"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--prepare-only", action="store_true")
@@ -274,12 +335,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.prepare_only:
         return 0
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    items = [i for i in items if i["source"] != "dance_test"]
+    items = [i for i in items if i["source"] not in ("dance_test", "dance_off_level")]
     runs = []
     if args.only in (None, "folds"):
-        runs += [(f"beat_net_fold{f}.npz", [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
+        runs += [(fold_net_name(f, args.seed), [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
     if args.only in (None, "all"):
-        runs.append(("beat_net.npz", items))
+        runs.append((net_name(args.seed), items))
     for name, train_items in runs:
         print(f"training {name} on {len(train_items)} items", flush=True)
         weights = train(train_items, config, steps=args.steps, hidden=args.hidden, seed=args.seed)
