@@ -22,7 +22,8 @@ Honesty:
 Usage::
 
     python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--test-split]
-                                      [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3 4]
+                                      [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3]
+                                      [--madmom-centred] [--no-gtzan]
 """
 
 from __future__ import annotations
