@@ -275,7 +275,7 @@ def test_raw_ground_truth_is_prepared_once_then_read_from_its_cache(tmp_path):
 def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_classifier):
     from mdot_live.checkpoint import load_checkpoint
     from mdot_live.errors import CheckpointError
-    from training import select as S
+    from training import selection as S
 
     names = [f"DANCE_{c}_{i}" for c in "WTCR" for i in (1, 2)]
     seqs = make_sequences(2, 12.0, seed=11)

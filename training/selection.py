@@ -1,4 +1,4 @@
-"""Pick a run's checkpoint on training sequences only: ``python -m training.select RUN_DIR ...``.
+"""Pick a run's checkpoint on training sequences only: ``python -m training.selection RUN_DIR ...``.
 
 Every ``epoch_NNNN.pt`` of each run dances a fixed set of *training-split* songs (the test split
 plays no part), scored with the evaluation's own metrics (:func:`training.evaluate.evaluate`: FID
@@ -104,7 +104,7 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m training.select", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m training.selection", description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="run folders holding epoch_NNNN.pt checkpoints")
     parser.add_argument("--cache", help="prepared data (default: the user cache 'prepared')")
     parser.add_argument("--split", help="split YAML (default: configs/split.yaml)")
