@@ -133,7 +133,7 @@ def test_config_errors(tmp_path):
 
 
 @pytest.mark.parametrize("name,epochs", [("mdot", 150), ("no_gw", 150), ("lstm_l2", 150), ("wgan", 150),
-                                         ("mdot_v2", 50), ("no_gw_v2", 50)])
+                                         ("mdot_v2", 50), ("no_gw_v2", 50), ("mdot_v3", 50)])
 def test_shipped_configs_load(name, epochs):
     from mdot_live.paths import CONFIG_DIR
 
@@ -206,3 +206,29 @@ def test_cpu_budget_stops_at_an_epoch_end_and_is_recorded(tmp_path):
     meta = load_checkpoint(final).metadata
     assert meta["epochs"] == 1  # the budget is checked at each epoch end
     assert meta["cpu_s"] > 0
+
+
+def test_ema_export_averages_the_weights_and_resumes_exactly(tmp_path):
+    segs = _segments()
+    kw = dict(ema_decay=0.5)
+    straight = train(tiny_config(tmp_path / "a", epochs=2, **kw), segments=segs, progress=False)
+    train(tiny_config(tmp_path / "b", epochs=1, **kw), segments=segs, progress=False)
+    resumed = train(tiny_config(tmp_path / "b", epochs=2, **kw), segments=segs, progress=False,
+                    resume=tmp_path / "b" / "run" / "last.pt")
+    wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+    last = load_checkpoint(tmp_path / "a" / "run" / "last.pt")
+    raw = last.training_state["weights"]
+    # the export is the average, not the last weights, and the same network the Generator runs
+    assert any(not torch.equal(raw[k], last.weights[k]) for k in raw if raw[k].is_floating_point())
+    plain = train(tiny_config(tmp_path / "c", epochs=2), segments=segs, progress=False)
+    wp = load_checkpoint(plain).weights
+    for k in wp:  # EMA changes only what is exported: the trained weights match a run without it
+        torch.testing.assert_close(wp[k], raw[k], rtol=0, atol=0)
+    Generator.load(straight)
+    with pytest.raises(CheckpointError, match="without an EMA"):
+        train(tiny_config(tmp_path / "c", epochs=3, **kw), segments=segs, progress=False,
+              resume=tmp_path / "c" / "run" / "last.pt")
+    with pytest.raises(ConfigError, match="ema_decay"):
+        Trainer(tiny_config(tmp_path / "d", ema_decay=1.0), build_window_data(segs, beats_per_sample=2, context_beats=3))

@@ -71,6 +71,7 @@ class TrainConfig:
     lr: float = 1e-3
     warmup_steps: int = 0               # linear learning-rate warm-up of both optimisers
     lr_final: float | None = None       # cosine decay from lr to lr_final over all epochs (None: constant)
+    ema_decay: float | None = None      # export an exponential moving average of the generator (None: the weights)
     n_gen: int = 10
     # objectives
     eps: float = 0.01                   # relative to the mean data-data cost (training.losses)
@@ -345,6 +346,13 @@ class Trainer:
 
             self.ddp_model = DDP(self.model)
             self.ddp_critics = {n: DDP(c) for n, c in self.critics.items()}
+        self.ema = None
+        if cfg.ema_decay is not None:
+            if not 0.0 < cfg.ema_decay < 1.0:
+                raise ConfigError(f"ema_decay must lie in (0, 1), got {cfg.ema_decay}")
+            self.ema = MDOTGenerator(self.model_config)
+            self.ema.load_state_dict(self.model.state_dict())
+            self.ema.requires_grad_(False)
         self.epoch = 0
         self.step = 0
         self.cpu_s = 0.0  # process CPU seconds of this run so far (the budget of --max-cpu-minutes)
@@ -505,8 +513,18 @@ class Trainer:
                 group["lr"] = lr
         fn = {"mdot": self._mdot_step, "lstm_l2": self._l2_step, "wgan": self._wgan_step}[self.cfg.method]
         out = fn(gen_b, real_b, noise)
+        if self.ema is not None and out.phase == "theta":
+            self._update_ema()
         self.step += 1
         return out
+
+    @torch.no_grad()
+    def _update_ema(self) -> None:
+        """``ema = decay * ema + (1 - decay) * weights`` after each generator step (buffers copied)."""
+        for e, p in zip(self.ema.parameters(), self.model.parameters()):
+            e.lerp_(p, 1.0 - self.cfg.ema_decay)
+        for e, b in zip(self.ema.buffers(), self.model.buffers()):
+            e.copy_(b)
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self, *, wall_s: float, losses: dict, with_state: bool = True):
@@ -521,10 +539,12 @@ class Trainer:
         if with_state:
             state = {"generator_optimizer": self.gen_opt.state_dict(), "epoch": self.epoch, "step": self.step,
                      "wall_s": wall_s, "cpu_s": self.cpu_s, "critics": {n: c.state_dict() for n, c in self.critics.items()},
-                     "critic_optimizer": self.critic_opt.state_dict() if self.critic_opt else None}
+                     "critic_optimizer": self.critic_opt.state_dict() if self.critic_opt else None,
+                     # with an EMA the checkpoint's weights are the average; the trained ones resume from here
+                     "weights": self.model.state_dict() if self.ema is not None else None}
         from mdot_live.features import FeatureConfig
 
-        return checkpoint_from_model(self.model, feature_config=FeatureConfig().to_dict(), styles=self.data.styles,
+        return checkpoint_from_model(self.ema if self.ema is not None else self.model, feature_config=FeatureConfig().to_dict(), styles=self.data.styles,
                                      seed_poses=seed_pose_bank(self.data, seed=cfg.seed), metadata=meta,
                                      training_state=state)
 
@@ -538,7 +558,13 @@ class Trainer:
             raise CheckpointError(f"{path}: its model config differs from this run's")
         if ckpt.metadata.get("method") != self.cfg.method:
             raise CheckpointError(f"{path}: trained with method {ckpt.metadata.get('method')!r}, not {self.cfg.method!r}")
-        self.model.load_state_dict(ckpt.weights)
+        if self.ema is not None:
+            if state.get("weights") is None:
+                raise CheckpointError(f"{path}: trained without an EMA; cannot resume it with ema_decay set")
+            self.ema.load_state_dict(ckpt.weights)
+            self.model.load_state_dict(state["weights"])
+        else:
+            self.model.load_state_dict(ckpt.weights)
         self.gen_opt.load_state_dict(state["generator_optimizer"])
         for name, c in self.critics.items():
             c.load_state_dict(state["critics"][name])
