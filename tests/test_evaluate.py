@@ -151,6 +151,15 @@ def write_prepared_cache(folder, seqs, *, retimed: bool):
         save_prepared(folder / f"{s.name}.npz", prep, input_hash="synthetic", config=config)
 
 
+def dataset_named_cache(folder) -> list[E.EvalSequence]:
+    """Two synthetic dances per style named like the dataset's (DANCE_W_1 ...), written as a prepared cache."""
+    seqs = make_sequences(2, 12.0, seed=11)
+    for s, n in zip(seqs, [f"DANCE_{c}_{i}" for c in "WTCR" for i in (1, 2)]):
+        s.name = n
+    write_prepared_cache(folder, seqs, retimed=True)
+    return seqs
+
+
 def tiny_checkpoint(path):
     from mdot_live.checkpoint import checkpoint_from_model, save_checkpoint
     from mdot_live.features import FeatureConfig
@@ -169,11 +178,7 @@ def tiny_checkpoint(path):
 def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     from mdot_live.cli import main
 
-    names = [f"DANCE_{c}_{i}" for c in "WTCR" for i in (1, 2)]
-    seqs = make_sequences(2, 12.0, seed=11)
-    for s, n in zip(seqs, names):
-        s.name = n
-    write_prepared_cache(tmp_path / "cache", seqs, retimed=True)
+    seqs = dataset_named_cache(tmp_path / "cache")
     write_prepared_cache(tmp_path / "raw", [s for s in seqs if s.name.endswith("_2")], retimed=False)
     split = tmp_path / "split.yaml"
     split.write_text("test: [DANCE_W_2, DANCE_C_2, DANCE_R_2]\n")
@@ -277,11 +282,7 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     from mdot_live.errors import CheckpointError
     from training import selection as S
 
-    names = [f"DANCE_{c}_{i}" for c in "WTCR" for i in (1, 2)]
-    seqs = make_sequences(2, 12.0, seed=11)
-    for s, n in zip(seqs, names):
-        s.name = n
-    write_prepared_cache(tmp_path / "cache", seqs, retimed=True)
+    seqs = dataset_named_cache(tmp_path / "cache")
     split = tmp_path / "split.yaml"
     split.write_text("test: [DANCE_W_2]\n")
     clf = SC.save_style_classifier(tmp_path / "clf.pt", tiny_classifier)
