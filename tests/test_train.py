@@ -230,5 +230,10 @@ def test_ema_export_averages_the_weights_and_resumes_exactly(tmp_path):
     with pytest.raises(CheckpointError, match="without an EMA"):
         train(tiny_config(tmp_path / "c", epochs=3, **kw), segments=segs, progress=False,
               resume=tmp_path / "c" / "run" / "last.pt")
+    # resumed without the EMA, a run continues from its trained weights (not from the average)
+    cont = Trainer(tiny_config(tmp_path / "e", epochs=3), build_window_data(segs, beats_per_sample=2, context_beats=3))
+    cont.restore(tmp_path / "a" / "run" / "last.pt")
+    for k, v in cont.model.state_dict().items():
+        torch.testing.assert_close(v, raw[k], rtol=0, atol=0)
     with pytest.raises(ConfigError, match="ema_decay"):
         Trainer(tiny_config(tmp_path / "d", ema_decay=1.0), build_window_data(segs, beats_per_sample=2, context_beats=3))

@@ -531,20 +531,23 @@ class Trainer:
         cfg = self.cfg
         meta = {
             "method": cfg.method, "config": asdict(cfg), "epochs": self.epoch, "steps": self.step,
-            "wall_s": round(wall_s, 1), "cpu_s": round(self.cpu_s, 1), "losses": losses, "train_sequences": self.data.names,
+            "wall_s": round(wall_s, 1), "cpu_s": round(self.cpu_s, 1), "losses": losses,
+            "train_sequences": self.data.names,
             "train_beats": int(self.data.rotations.shape[0]), "windows": int(len(self.data.gen_starts)),
             "processes": self.world, "commit": _git_commit(), "torch": str(torch.__version__),
         }
         state = None
         if with_state:
             state = {"generator_optimizer": self.gen_opt.state_dict(), "epoch": self.epoch, "step": self.step,
-                     "wall_s": wall_s, "cpu_s": self.cpu_s, "critics": {n: c.state_dict() for n, c in self.critics.items()},
+                     "wall_s": wall_s, "cpu_s": self.cpu_s,
+                     "critics": {n: c.state_dict() for n, c in self.critics.items()},
                      "critic_optimizer": self.critic_opt.state_dict() if self.critic_opt else None,
                      # with an EMA the checkpoint's weights are the average; the trained ones resume from here
                      "weights": self.model.state_dict() if self.ema is not None else None}
         from mdot_live.features import FeatureConfig
 
-        return checkpoint_from_model(self.ema if self.ema is not None else self.model, feature_config=FeatureConfig().to_dict(), styles=self.data.styles,
+        exported = self.ema if self.ema is not None else self.model
+        return checkpoint_from_model(exported, feature_config=FeatureConfig().to_dict(), styles=self.data.styles,
                                      seed_poses=seed_pose_bank(self.data, seed=cfg.seed), metadata=meta,
                                      training_state=state)
 
@@ -563,8 +566,8 @@ class Trainer:
                 raise CheckpointError(f"{path}: trained without an EMA; cannot resume it with ema_decay set")
             self.ema.load_state_dict(ckpt.weights)
             self.model.load_state_dict(state["weights"])
-        else:
-            self.model.load_state_dict(ckpt.weights)
+        else:  # a run trained with an EMA continues from its trained weights, not the average
+            self.model.load_state_dict(state["weights"] if state.get("weights") is not None else ckpt.weights)
         self.gen_opt.load_state_dict(state["generator_optimizer"])
         for name, c in self.critics.items():
             c.load_state_dict(state["critics"][name])
