@@ -84,6 +84,14 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
+def _fresh_copy(activation):
+    """A shallow copy sharing the weights, with its own stream state (one per tracker)."""
+    new = object.__new__(type(activation))
+    new.__dict__.update(activation.__dict__)
+    new._run = activation._run.fresh()
+    return new
+
+
 class BeatActivationNet:
     """Weights of one causal beat-activation network: input layer, one GRU layer, sigmoid output.
 
@@ -140,9 +148,7 @@ class BeatActivationNet:
             raise CheckpointError(f"cannot read beat network weights {path}: {exc}") from exc
         try:
             return cls(weights)
-        except CheckpointError as exc:
-            raise CheckpointError(f"bad beat network weights {path}: {exc}") from exc
-        except (ValueError, KeyError, IndexError) as exc:
+        except (CheckpointError, ValueError, KeyError, IndexError) as exc:
             raise CheckpointError(f"bad beat network weights {path}: {exc}") from exc
 
     def reset(self) -> None:
@@ -163,10 +169,7 @@ class BeatActivationNet:
         return self._run.push(frames)[0]
 
     def __copy__(self) -> "BeatActivationNet":
-        new = object.__new__(type(self))
-        new.__dict__.update(self.__dict__)
-        new._run = self._run.fresh()
-        return new
+        return _fresh_copy(self)
 
 
 class BeatActivationEnsemble:
@@ -224,10 +227,7 @@ class BeatActivationEnsemble:
         return self.push_each(frames).mean(axis=0)
 
     def __copy__(self) -> "BeatActivationEnsemble":
-        new = object.__new__(type(self))
-        new.__dict__.update(self.__dict__)
-        new._run = self._run.fresh()
-        return new
+        return _fresh_copy(self)
 
 
 class _StackedGRU:

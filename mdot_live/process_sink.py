@@ -204,8 +204,6 @@ class ProcessSink:
             if message[0] == "error":
                 self._raise_from(message)
             raise MdotError(f"{self._label()} stopped unexpectedly ({message[0]})")
-            self._shutdown()
-            raise err
 
     def open(self) -> "ProcessSink":
         """Start the child and wait until its sink is open; its error is raised here."""
