@@ -43,7 +43,8 @@ from mdot_live.errors import CheckpointError
 from mdot_live.features import FeatureConfig, StreamingFeatures
 from mdot_live.paths import ASSET_DIR
 
-__all__ = ["BeatActivationEnsemble", "BeatActivationNet", "BeatEvent", "OnlineBeatTracker", "DEFAULT_BEAT_NETS"]
+__all__ = ["BeatActivationEnsemble", "BeatActivationNet", "BeatEvent", "OnlineBeatTracker", "DEFAULT_BEAT_NETS",
+           "INPUT_RECIPES", "beat_net_inputs", "input_dim", "whole_file_inputs"]
 
 N_SHIPPED_NETS = 4
 #: The shipped ensemble: networks trained on all the beat data with seeds 0..N-1.
@@ -92,19 +93,84 @@ def _fresh_copy(activation):
     return new
 
 
+#: Input recipes of the beat networks (the weights file's ``inputs``; files without it are "frames+d2").
+#: "frames+d2": ``[f_t, f_t - f_{t-2}]``. "frames+d2+flux": also the positive rise of a 20-band
+#: log-mel spectrum (rebuilt from the MFCC by the inverse DCT, 4 mel bands a band) over 1 and 4
+#: frames, ``max(0, L_t - L_{t-1})`` and ``max(0, L_t - L_{t-4})``: a spectral flux per band.
+INPUT_RECIPES = {"frames+d2": 2, "frames+d2+flux": 4}  # recipe -> frames of history it needs
+FLUX_BANDS = 20
+
+
+def _flux_basis(config: FeatureConfig) -> np.ndarray:
+    """(n_mfcc, FLUX_BANDS): MFCC -> smoothed log mel dB, averaged over groups of mel bands."""
+    import scipy.fft
+
+    inverse = scipy.fft.dct(np.eye(config.n_mels), type=2, norm="ortho", axis=0)[: config.n_mfcc]
+    groups = np.array_split(np.arange(config.n_mels), FLUX_BANDS)
+    return np.stack([inverse[:, g].mean(axis=1) for g in groups], axis=1)
+
+
+def input_dim(inputs: str, config: FeatureConfig) -> int:
+    """Number of network inputs of recipe ``inputs`` on frames of ``config``."""
+    if inputs not in INPUT_RECIPES:
+        raise ValueError(f"unknown beat network inputs {inputs!r} (known: {sorted(INPUT_RECIPES)})")
+    return 2 * config.dim + (2 * FLUX_BANDS if inputs == "frames+d2+flux" else 0)
+
+
+def beat_net_inputs(frames: np.ndarray, history: np.ndarray, inputs: str, config: FeatureConfig,
+                    basis: np.ndarray | None = None) -> np.ndarray:
+    """Network inputs of new frames, given the frames before them (causal: no frame after ``t``).
+
+    Parameters
+    ----------
+    frames : np.ndarray, shape (n, dim)
+        New feature frames.
+    history : np.ndarray, shape (INPUT_RECIPES[inputs], dim)
+        The frames just before them, oldest first (a stream's start repeats its first frame).
+    inputs : str
+        A key of :data:`INPUT_RECIPES`.
+    config : FeatureConfig
+        The frames' config (MFCC columns for the flux bands).
+    basis : np.ndarray, optional
+        :func:`_flux_basis` of ``config`` (computed when omitted).
+
+    Returns
+    -------
+    x : np.ndarray, shape (n, input_dim(inputs, config))
+    """
+    lag = INPUT_RECIPES[inputs]
+    both = np.concatenate([history[-lag:], frames])
+    n = len(frames)
+    parts = [frames, frames - both[lag - 2 : lag - 2 + n]]
+    if inputs == "frames+d2+flux":
+        basis = _flux_basis(config) if basis is None else basis
+        bands = both[:, : config.n_mfcc] @ basis  # (lag + n, FLUX_BANDS)
+        now = bands[lag:]
+        parts += [np.maximum(0.0, now - bands[lag - 1 : lag - 1 + n]), np.maximum(0.0, now - bands[:n])]
+    return np.concatenate(parts, axis=1)
+
+
+def whole_file_inputs(frames: np.ndarray, inputs: str, config: FeatureConfig) -> np.ndarray:
+    """:func:`beat_net_inputs` of a whole file (its first frame repeated before the start), float32."""
+    history = np.repeat(frames[:1], INPUT_RECIPES[inputs], axis=0)
+    return beat_net_inputs(frames, history, inputs, config).astype(np.float32)
+
+
 class BeatActivationNet:
     """Weights of one causal beat-activation network: input layer, one GRU layer, sigmoid output.
 
-    ``x_t = [f_t, f_t - f_{t-2}]`` (feature frame and its change over two frames) is standardised,
-    mapped by a dense tanh layer, fed to a GRU (PyTorch's gate equations) and read out as
-    ``a_t = sigmoid(w·h_t + b)``. Pure numpy at inference; streaming state is the GRU state and the
-    last two frames. A single network is the ensemble of one (:class:`BeatActivationEnsemble`).
+    ``x_t`` (:func:`beat_net_inputs`: the feature frame, its change over two frames and, with the
+    "frames+d2+flux" recipe, band-wise spectral flux) is standardised, mapped by a dense tanh
+    layer, fed to a GRU (PyTorch's gate equations) and read out as ``a_t = sigmoid(w·h_t + b)``.
+    Pure numpy at inference; streaming state is the GRU state and the last few frames. A single
+    network is the ensemble of one (:class:`BeatActivationEnsemble`).
 
     Parameters
     ----------
     weights : dict of np.ndarray
-        Keys ``mean, std, w_in, b_in, w_ih, b_ih, w_hh, b_hh, w_out, b_out`` and ``feature_config``
-        (JSON of the :class:`FeatureConfig` the network was trained on).
+        Keys ``mean, std, w_in, b_in, w_ih, b_ih, w_hh, b_hh, w_out, b_out``, ``feature_config``
+        (JSON of the :class:`FeatureConfig` the network was trained on) and optionally ``inputs``
+        (a key of :data:`INPUT_RECIPES`; "frames+d2" when absent).
     """
 
     KEYS = ("mean", "std", "w_in", "b_in", "w_ih", "b_ih", "w_hh", "b_hh", "w_out", "b_out")
@@ -116,10 +182,13 @@ class BeatActivationNet:
         if missing:
             raise CheckpointError(f"beat network weights lack {missing}")
         self.feature_config = FeatureConfig.from_dict(json.loads(str(weights["feature_config"])))
+        self.inputs = str(weights["inputs"]) if "inputs" in weights else "frames+d2"
+        if self.inputs not in INPUT_RECIPES:
+            raise CheckpointError(f"beat network inputs {self.inputs!r} unknown (known: {sorted(INPUT_RECIPES)})")
         self.params = {k: np.asarray(weights[k], dtype=np.float64) for k in self.KEYS}
         p = self.params
         self.hidden_size = p["w_hh"].shape[1]
-        dim = 2 * self.feature_config.dim
+        dim = input_dim(self.inputs, self.feature_config)
         h = self.hidden_size
         shapes = {"mean": (dim,), "std": (dim,), "w_in": (h, dim), "b_in": (h,), "w_ih": (3 * h, h),
                   "b_ih": (3 * h,), "w_hh": (3 * h, h), "b_hh": (3 * h,), "w_out": (1, h), "b_out": (1,)}
@@ -206,9 +275,11 @@ class BeatActivationEnsemble:
             raise CheckpointError("no beat network files given")
         nets = [BeatActivationNet.load(p) for p in paths]
         for p, net in zip(paths, nets):
-            if net.feature_config != nets[0].feature_config or net.hidden_size != nets[0].hidden_size:
-                raise CheckpointError(f"beat network {p} does not match {paths[0]} (feature config or "
-                                      f"hidden size {net.hidden_size} vs {nets[0].hidden_size})")
+            if (net.feature_config != nets[0].feature_config or net.hidden_size != nets[0].hidden_size
+                    or net.inputs != nets[0].inputs):
+                raise CheckpointError(f"beat network {p} does not match {paths[0]} (feature config, "
+                                      f"hidden size {net.hidden_size} vs {nets[0].hidden_size} or inputs "
+                                      f"{net.inputs!r} vs {nets[0].inputs!r})")
         return cls(nets)
 
     def __len__(self) -> int:
@@ -237,8 +308,14 @@ class _StackedGRU:
         sizes = {n.hidden_size for n in nets}
         if len(sizes) != 1:
             raise CheckpointError(f"beat networks of an ensemble differ in hidden size: {sorted(sizes)}")
+        recipes = {n.inputs for n in nets}
+        if len(recipes) != 1:
+            raise CheckpointError(f"beat networks of an ensemble differ in inputs: {sorted(recipes)}")
         P = [n.params for n in nets]
         self.hidden_size = sizes.pop()
+        self.inputs = recipes.pop()
+        self.config = nets[0].feature_config
+        self._basis = _flux_basis(self.config) if self.inputs == "frames+d2+flux" else None
         self._mean = np.stack([p["mean"] for p in P])  # (K, D)
         self._scale = np.stack([1.0 / p["std"] for p in P])
         self._w_in_t = np.stack([p["w_in"].T for p in P])  # (K, D, H)
@@ -259,18 +336,18 @@ class _StackedGRU:
 
     def reset(self) -> None:
         self._h = np.zeros((len(self._mean), 1, self.hidden_size))
-        self._hist: np.ndarray | None = None  # the last two frames
+        self._hist: np.ndarray | None = None  # the last frames the input recipe needs
 
     def push(self, frames: np.ndarray) -> np.ndarray:
         frames = np.asarray(frames, dtype=np.float64)
         K = len(self._mean)
         if len(frames) == 0:
             return np.zeros((K, 0))
+        lag = INPUT_RECIPES[self.inputs]
         if self._hist is None:
-            self._hist = np.repeat(frames[:1], 2, axis=0)
-        both = np.concatenate([self._hist, frames])
-        self._hist = both[-2:]
-        x = np.concatenate([frames, frames - both[:-2]], axis=1)  # (n, D)
+            self._hist = np.repeat(frames[:1], lag, axis=0)
+        x = beat_net_inputs(frames, self._hist, self.inputs, self.config, self._basis)  # (n, D)
+        self._hist = np.concatenate([self._hist, frames])[-lag:]
         u = np.tanh(((x[None] - self._mean[:, None]) * self._scale[:, None]) @ self._w_in_t + self._b_in)
         gi = u @ self._w_ih_t + self._b_ih  # (K, n, 3H): r, z, n gates from the input
         H = self.hidden_size

@@ -158,21 +158,24 @@ def test_style_guess_rules():
     assert style_guess(meter=None, tempo_bpm=120.0) is None
 
 
-def test_numpy_net_matches_torch(tmp_path):
+@pytest.mark.parametrize("inputs", ["frames+d2", "frames+d2+flux"])
+def test_numpy_net_matches_torch(tmp_path, inputs):
     """The numpy inference computes what the PyTorch training network computes."""
     import torch
 
-    from training.train_beat_net import build_net, net_inputs
+    from mdot_live.beats import input_dim, whole_file_inputs
+    from training.train_beat_net import build_net
 
     config = FeatureConfig()
     torch.manual_seed(0)
-    net = build_net(2 * config.dim, 8)
+    dim = input_dim(inputs, config)
+    net = build_net(dim, 8)
     rng = np.random.default_rng(0)
     frames = rng.standard_normal((60, config.dim)).astype(np.float32)
-    mean = rng.standard_normal(2 * config.dim).astype(np.float32)
-    std = (1 + rng.random(2 * config.dim)).astype(np.float32)
+    mean = rng.standard_normal(dim).astype(np.float32)
+    std = (1 + rng.random(dim)).astype(np.float32)
     with torch.no_grad():
-        x = torch.from_numpy((net_inputs(frames) - mean) / std)[None]
+        x = torch.from_numpy((whole_file_inputs(frames, inputs, config) - mean) / std)[None]
         expected = torch.sigmoid(net(x))[0].numpy()
     sd = {k: v.numpy() for k, v in net.state_dict().items()}
     import json
@@ -183,6 +186,7 @@ def test_numpy_net_matches_torch(tmp_path):
         "w_hh": sd["gru.weight_hh_l0"], "b_hh": sd["gru.bias_hh_l0"],
         "w_out": sd["out.weight"], "b_out": sd["out.bias"],
         "feature_config": np.array(json.dumps(config.to_dict())),
+        "inputs": np.array(inputs),
     }
     np.savez(tmp_path / "w.npz", **weights)
     ours = BeatActivationNet.load(tmp_path / "w.npz")
@@ -212,16 +216,19 @@ def test_shipped_weights_are_small():
     assert sum(p.stat().st_size for p in ASSET_DIR.glob("beat_net*.npz")) < 2_000_000
 
 
-def _random_net(config: FeatureConfig, hidden: int, seed: int) -> dict:
+def _random_net(config: FeatureConfig, hidden: int, seed: int, inputs: str = "frames+d2") -> dict:
     import json
 
+    from mdot_live.beats import input_dim
+
     r = np.random.default_rng(seed)
-    d, h = 2 * config.dim, hidden
+    d, h = input_dim(inputs, config), hidden
     shapes = {"mean": (d,), "w_in": (h, d), "b_in": (h,), "w_ih": (3 * h, h), "b_ih": (3 * h,),
               "w_hh": (3 * h, h), "b_hh": (3 * h,), "w_out": (1, h), "b_out": (1,)}
     w = {k: (0.3 * r.standard_normal(v)).astype(np.float32) for k, v in shapes.items()}
     w["std"] = (1 + r.random(d)).astype(np.float32)
     w["feature_config"] = np.array(json.dumps(config.to_dict()))
+    w["inputs"] = np.array(inputs)
     return w
 
 
@@ -283,6 +290,54 @@ def test_ensemble_file_errors(tmp_path):
         BeatActivationEnsemble.load([tmp_path / "shape.npz"])
     with pytest.raises(CheckpointError, match="no beat network"):
         BeatActivationEnsemble.load([])
+    flux = tmp_path / "flux.npz"
+    np.savez(flux, **_random_net(config, 8, 3, inputs="frames+d2+flux"))
+    with pytest.raises(CheckpointError, match="flux.npz"):
+        BeatActivationEnsemble.load([good, flux])  # other inputs
+    for name, inputs, w in [("unknown.npz", "frames+d9", _random_net(config, 8, 4)),
+                            ("short_inputs.npz", "frames+d2+flux", _random_net(config, 8, 5))]:
+        w["inputs"] = np.array(inputs)  # unknown recipe; weights sized for fewer inputs than it has
+        np.savez(tmp_path / name, **w)
+        with pytest.raises(CheckpointError, match=name):
+            BeatActivationEnsemble.load([tmp_path / name])
+
+
+@pytest.mark.parametrize("inputs", ["frames+d2", "frames+d2+flux"])
+def test_net_inputs_are_causal_in_any_chunking(inputs):
+    """Streamed inputs equal the whole-file ones for any chunking, and frame t never sees t+1."""
+    from mdot_live.beats import INPUT_RECIPES, beat_net_inputs, whole_file_inputs
+
+    config = FeatureConfig()
+    frames = np.random.default_rng(4).standard_normal((40, config.dim))
+    whole = whole_file_inputs(frames, inputs, config)
+    lag = INPUT_RECIPES[inputs]
+    for cuts in ([1, 2, 3, 34], [7, 33], [40]):
+        hist, parts, i = np.repeat(frames[:1], lag, axis=0), [], 0
+        for n in cuts:
+            parts.append(beat_net_inputs(frames[i : i + n], hist, inputs, config))
+            hist = np.concatenate([hist, frames[i : i + n]])[-lag:]
+            i += n
+        np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-5)
+    changed = frames.copy()
+    changed[20:] += 5.0  # a change from frame 20 on leaves every earlier input as it was
+    other = whole_file_inputs(changed, inputs, config)
+    np.testing.assert_array_equal(other[:20], whole[:20])
+    assert np.abs(other[20] - whole[20]).max() > 1.0
+
+
+def test_flux_inputs_rise_with_band_energy():
+    """The flux columns are the positive rise of mel band energy: a loud onset raises them, a decay does not."""
+    from mdot_live.beats import FLUX_BANDS, whole_file_inputs
+
+    config = FeatureConfig()
+    t = np.arange(3 * SR) / SR
+    y = np.where(t >= 1.0, 0.3, 0.003) * np.sin(2 * np.pi * 440.0 * t)  # quiet, then 20 dB louder at 1 s
+    frames, _ = extract_features(y=y.astype(np.float32), sr=SR, config=config)
+    flux = whole_file_inputs(frames, "frames+d2+flux", config)[:, 2 * config.dim :]
+    assert flux.shape[1] == 2 * FLUX_BANDS and flux.min() >= 0.0
+    onset = int(np.ceil(1.0 * config.fps))
+    assert flux[onset - 1 : onset + 3, :FLUX_BANDS].max() > 5.0  # dB rise in some band
+    assert flux[onset + 10 :].max() < 0.5  # steady tone: no rise
 
 
 def test_dance_beat_levels_are_fixed_or_left_out():

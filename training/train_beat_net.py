@@ -37,6 +37,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT / "traini
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from mdot_live.beats import INPUT_RECIPES, whole_file_inputs  # noqa: E402
 from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats  # noqa: E402
 from mdot_live.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 from mdot_live.synth import beat_grid, click_track, synth_music  # noqa: E402
@@ -87,8 +88,16 @@ def _speed(y: np.ndarray, speed: float, sr: int) -> np.ndarray:
     return librosa.resample(y, orig_sr=sr * speed, target_sr=sr).astype(np.float32)
 
 
-def prepare(config: FeatureConfig, *, n_synth: int = 60, verbose: bool = True) -> list[dict]:
-    """Feature frames and beat times of every training source (cached in ``cache_dir('beat_net')``)."""
+DANCE_SPEEDS = (0.8, 0.9, 1.1, 1.2)  # speed-changed copies of the trained-on dance songs (--dance-speeds)
+
+
+def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[float, ...] = (),
+            verbose: bool = True) -> list[dict]:
+    """Feature frames and beat times of every training source (cached in ``cache_dir('beat_net')``).
+
+    ``dance_speeds`` adds speed-changed copies (source "dance_aug") of the dance songs trained on,
+    their level-fixed beats scaled.
+    """
     items = []
     cfg_key = json.dumps(config.to_dict(), sort_keys=True)
     beat_root = shared_beat_dataset()
@@ -124,6 +133,18 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, verbose: bool = True) -
             items.append({"name": name, "source": "dance_test" if held_out else "dance", "fold": -1,
                           "span_s": span_s, **d})
         fix_dance_beat_levels([i for i in items if i["source"] in ("dance", "dance_test")], config, verbose=verbose)
+        for it in [i for i in items if i["source"] == "dance"]:
+            song = dance_root / it["name"] / "audio.mp3"
+            audio: list[np.ndarray] = []
+            for speed in dance_speeds:
+                def make_fast(song=song, speed=speed, audio=audio):
+                    if not audio:
+                        audio.append(load_audio(song, sr=config.sr))
+                    frames, _ = extract_features(y=_speed(audio[0], speed, config.sr), sr=config.sr, config=config)
+                    return {"frames": frames}
+                d = _cached(f"dance|{it['name']}|x{speed}|{song.stat().st_size}|{cfg_key}", make_fast)
+                items.append({"name": f"{it['name']}@x{speed}", "source": "dance_aug", "fold": -1,
+                              "frames": d["frames"], "beats_s": it["beats_s"] / speed})
     rng = np.random.default_rng(1234)
     for i in range(n_synth):
         bpm = float(rng.uniform(60, 200))
@@ -209,7 +230,7 @@ def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: 
                       f"style {hint[style_of(it['name'])]:.3f} s)", flush=True)
 
 
-SOURCE_WEIGHTS = {"gtzan": 0.15, "gtzan_aug": 0.3, "dance": 0.3, "synth": 0.15, "negative": 0.1}
+SOURCE_WEIGHTS = {"gtzan": 0.15, "gtzan_aug": 0.3, "dance": 0.3, "dance_aug": 0.3, "synth": 0.15, "negative": 0.1}
 
 
 def beat_targets(n_frames: int, beats_s: np.ndarray, fps: float) -> np.ndarray:
@@ -221,12 +242,6 @@ def beat_targets(n_frames: int, beats_s: np.ndarray, fps: float) -> np.ndarray:
     y[nxt] = np.maximum(y[nxt], 0.5)
     y[k] = 1.0
     return y
-
-
-def net_inputs(frames: np.ndarray) -> np.ndarray:
-    """[f_t, f_t - f_{t-2}] with the first frame repeated before the start (as at inference)."""
-    prev = np.concatenate([frames[:1], frames[:1], frames[:-2]])[: len(frames)]
-    return np.concatenate([frames, frames - prev], axis=1).astype(np.float32)
 
 
 def build_net(n_in: int, hidden: int):
@@ -247,8 +262,14 @@ def build_net(n_in: int, hidden: int):
 
 
 def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, seed: int,
+          inputs: str = "frames+d2", peak_lr: float = 3e-3, source_weights: dict | None = None,
           crop: int = 500, batch: int = 16, verbose: bool = True) -> dict:
-    """Train on ``items``; return the weight dict that :class:`BeatActivationNet` loads."""
+    """Train on ``items``; return the weight dict that :class:`BeatActivationNet` loads.
+
+    ``inputs`` is the input recipe (:data:`mdot_live.beats.INPUT_RECIPES`), ``peak_lr`` the
+    one-cycle schedule's peak learning rate, ``source_weights`` the share of each source in a
+    batch (default :data:`SOURCE_WEIGHTS`; a source without items is skipped).
+    """
     import torch
 
     torch.manual_seed(seed)
@@ -256,7 +277,7 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
     fps = config.fps
     data = []
     for it in items:
-        x = net_inputs(it["frames"])
+        x = whole_file_inputs(it["frames"], inputs, config)
         if len(x) < crop:
             continue
         data.append((it["source"], x, beat_targets(len(x), it["beats_s"], fps)))
@@ -266,12 +287,13 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
     by_source: dict[str, list[int]] = {}
     for i, d in enumerate(data):
         by_source.setdefault(d[0], []).append(i)
-    sources = [s for s in SOURCE_WEIGHTS if s in by_source]
-    w = np.array([SOURCE_WEIGHTS[s] for s in sources])
+    source_weights = SOURCE_WEIGHTS if source_weights is None else source_weights
+    sources = [s for s in source_weights if s in by_source and source_weights[s] > 0]
+    w = np.array([source_weights[s] for s in sources])
     w /= w.sum()
     net = build_net(allx.shape[1], hidden)
-    opt = torch.optim.AdamW(net.parameters(), lr=3e-3, weight_decay=1e-3)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=3e-3, total_steps=steps)
+    opt = torch.optim.AdamW(net.parameters(), lr=peak_lr, weight_decay=1e-3)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=peak_lr, total_steps=steps)
     c0_step = np.sqrt(config.n_mels)  # c0 moves by sqrt(n_mels) per dB of gain
     t0 = time.time()
     for step in range(steps):
@@ -302,8 +324,11 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
         "w_hh": sd["gru.weight_hh_l0"], "b_hh": sd["gru.bias_hh_l0"],
         "w_out": sd["out.weight"], "b_out": sd["out.bias"],
         "feature_config": np.array(json.dumps(config.to_dict(), sort_keys=True)),
+        "inputs": np.array(inputs),
         "training": np.array(json.dumps({"steps": steps, "hidden": hidden, "seed": seed, "crop": crop,
-                                         "batch": batch, "items": [it["name"] for it in items]})),
+                                         "batch": batch, "peak_lr": peak_lr, "inputs": inputs,
+                                         "source_weights": {s: source_weights[s] for s in sources},
+                                         "items": [it["name"] for it in items]})),
     }
 
 
@@ -324,13 +349,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--hidden", type=int, default=32)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--inputs", choices=sorted(INPUT_RECIPES), default="frames+d2")
+    parser.add_argument("--peak-lr", type=float, default=3e-3)
+    parser.add_argument("--dance-weight", type=float, default=SOURCE_WEIGHTS["dance"],
+                        help="share of the dance songs (and of their speed-changed copies) in a batch")
+    parser.add_argument("--dance-speeds", action="store_true",
+                        help=f"add speed-changed copies of the trained-on dance songs (x{DANCE_SPEEDS})")
     parser.add_argument("--out-dir", type=Path, default=ASSET_DIR)
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
     config = FeatureConfig()
-    items = prepare(config)
+    items = prepare(config, dance_speeds=DANCE_SPEEDS if args.dance_speeds else ())
+    weights = {**SOURCE_WEIGHTS, "dance": args.dance_weight, "dance_aug": args.dance_weight}
     print(f"{len(items)} items, {sum(len(i['frames']) for i in items)} frames")
     if args.prepare_only:
         return 0
@@ -343,8 +375,9 @@ def main(argv: list[str] | None = None) -> int:
         runs.append((net_name(args.seed), items))
     for name, train_items in runs:
         print(f"training {name} on {len(train_items)} items", flush=True)
-        weights = train(train_items, config, steps=args.steps, hidden=args.hidden, seed=args.seed)
-        np.savez_compressed(args.out_dir / name, **weights)
+        net = train(train_items, config, steps=args.steps, hidden=args.hidden, seed=args.seed,
+                    inputs=args.inputs, peak_lr=args.peak_lr, source_weights=weights)
+        np.savez_compressed(args.out_dir / name, **net)
         print(f"  wrote {args.out_dir / name}")
     return 0
 
