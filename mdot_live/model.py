@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from mdot_live import rotations as R
@@ -37,6 +38,8 @@ __all__ = ["ModelConfig", "ModelState", "MDOTGenerator", "heading_frame", "POSE_
 
 POSE_DIM = NUM_JOINTS * 6 + 3
 """Per-frame decoder vector: 6D rotations of the 24 joints, then the root translation (metres)."""
+
+_EPS = R._EPS  # the norm's guard in mdot_live.rotations.sixd_to_matrix
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,16 @@ def heading_frame(root_rotation: torch.Tensor) -> tuple[torch.Tensor, torch.Tens
     fx, fz = root_rotation[..., 0, 2], root_rotation[..., 2, 2]
     norm = torch.sqrt(fx * fx + fz * fz + 1e-8)
     return fz / norm, fx / norm
+
+
+def _orthonormal_6d(cols: torch.Tensor) -> torch.Tensor:
+    """Gram-Schmidt of 6D rotations given as two 3-vectors ``(..., 2, 3)``: the columns
+    :func:`mdot_live.rotations.sixd_to_matrix` puts first in its matrix (the norms' guard is a
+    floor of 1e-8 here, a 1e-16 added to the square there: the same for any usable rotation)."""
+    a1, a2 = cols[..., 0, :], cols[..., 1, :]
+    b1 = F.normalize(a1, dim=-1, eps=_EPS)
+    b2 = F.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1, eps=_EPS)
+    return torch.stack([b1, b2], -2)
 
 
 def _yaw_matrix(cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
@@ -170,8 +183,14 @@ class MDOTGenerator(nn.Module):
 
         Returns rotations ``(B, frames, 24, 3, 3)``, root translation ``(B, frames, 3)`` and the
         decoder state.
+
+        Each frame feeds back the Gram-Schmidt-normalised 6D (the first two columns of the rotation
+        matrix :func:`mdot_live.rotations.sixd_to_matrix` would build); the matrices are built once
+        per beat from them (the third columns as cross products), which is the same arithmetic as a
+        6D -> matrix -> 6D round trip per frame with fewer, larger operations.
         """
         b = latent.shape[0]
+        j6 = NUM_JOINTS * 6
         cos, sin = heading_frame(last_rot[:, 0])
         yaw = _yaw_matrix(cos, sin)  # (B, 3, 3): canonical -> world
         origin = last_trans * last_trans.new_tensor([1.0, 0.0, 1.0])
@@ -180,18 +199,24 @@ class MDOTGenerator(nn.Module):
         trans = last_trans * last_trans.new_tensor([0.0, 1.0, 0.0])
         prev = torch.cat([R.matrix_to_6d(rot).reshape(b, -1), trans], -1)
         h = torch.tanh(self.decoder_init(torch.cat([latent, decoder], -1)))
-        rots, transes = [], []
+        step = self.config.max_translation_step_m
+        w_ih, w_out, b_out = self.cell.weight_ih, self.out.weight, self.out.bias
+        # The GRU's input is [previous frame, latent]: the latent's share of the input projection is
+        # the same for every frame, so it is computed once and enters as the input bias.
+        w_prev = w_ih[:, :POSE_DIM]
+        latent_in = F.linear(latent, w_ih[:, POSE_DIM:], self.cell.bias_ih)
+        sixes, transes = [], []
         for _ in range(self.config.frames_per_beat):
-            h = self.cell(torch.cat([prev, latent], -1), h)
-            delta = self.out(h)
-            six = prev[:, :NUM_JOINTS * 6] + delta[:, :NUM_JOINTS * 6]
-            rot = R.sixd_to_matrix(six.reshape(b, NUM_JOINTS, 6))
-            step = self.config.max_translation_step_m
-            trans = prev[:, NUM_JOINTS * 6:] + step * torch.tanh(delta[:, NUM_JOINTS * 6:] / step)
-            prev = torch.cat([R.matrix_to_6d(rot).reshape(b, -1), trans], -1)
-            rots.append(rot)
+            h = torch.gru_cell(prev, h, w_prev, self.cell.weight_hh, latent_in, self.cell.bias_hh)
+            delta = F.linear(h, w_out, b_out)
+            six = _orthonormal_6d((prev[:, :j6] + delta[:, :j6]).view(b, NUM_JOINTS, 2, 3))
+            trans = prev[:, j6:] + step * torch.tanh(delta[:, j6:] / step)
+            prev = torch.cat([six.view(b, j6), trans], -1)
+            sixes.append(six)
             transes.append(trans)
-        rot = torch.stack(rots, 1)
+        cols = torch.stack(sixes, 1)  # (B, frames, 24, 2, 3): columns 0 and 1
+        rot = torch.stack([cols[..., 0, :], cols[..., 1, :],
+                           torch.linalg.cross(cols[..., 0, :], cols[..., 1, :], dim=-1)], -1)
         trans = torch.stack(transes, 1)
         root_world = yaw.unsqueeze(1) @ rot[:, :, 0]
         rot = torch.cat([root_world.unsqueeze(2), rot[:, :, 1:]], 2)
