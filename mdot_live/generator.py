@@ -6,11 +6,15 @@ steps over a whole song and time-warps the beats onto a fixed frame rate.
 
 Noise is a function of ``(seed, beat index)``, so a state can be stepped again from any point and
 streaming gives the same poses as :meth:`Generator.generate` for the same inputs and seed.
+
+Each generated beat is kept upright and near its style's floor (:mod:`mdot_live.posture`) before it
+is returned, and the model goes on from the corrected pose.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +26,11 @@ from mdot_live.errors import CheckpointError, ConfigError, DataError
 from mdot_live.model import MDOTGenerator, ModelConfig, ModelState
 from mdot_live.motion import Motion
 from mdot_live.paths import ASSET_DIR
+from mdot_live.posture import DEFAULT_GROUNDING, StylePosture, stabilise_beat
 
 __all__ = ["DEFAULT_CHECKPOINT", "GeneratedBeat", "GeneratorState", "Generator", "dance_to_audio", "retime_beats"]
+
+log = logging.getLogger(__name__)
 
 DEFAULT_CHECKPOINT = ASSET_DIR / "mdot_default.pt"
 """The shipped checkpoint (trained on the training split of the Tang et al. dataset)."""
@@ -55,9 +62,11 @@ def _noise(seed: int, beat: int, dim: int) -> torch.Tensor:
 class Generator:
     """An MDOT-Net generator with its normalisation, style list, feature config and seed poses."""
 
-    def __init__(self, ckpt: Checkpoint, *, source: str = "<memory>") -> None:
+    def __init__(self, ckpt: Checkpoint, *, source: str = "<memory>", grounding: float = DEFAULT_GROUNDING) -> None:
         from mdot_live.features import FeatureConfig
 
+        if not 0.0 <= grounding <= 1.0:
+            raise ConfigError(f"grounding must be between 0 and 1, got {grounding}")
         self.source = source
         try:
             self.feature_config = FeatureConfig.from_dict(dict(ckpt.feature_config))
@@ -81,12 +90,26 @@ class Generator:
         self.rest_offsets = ckpt.rest_offsets.double().numpy()
         self.metadata = dict(ckpt.metadata)
         self.frames_per_beat = self.config.frames_per_beat
+        self.grounding = float(grounding)
+        self.style_stats: dict[str, dict] = dict(self.metadata.get("style_stats") or {})
+        self.posture = {s: StylePosture(float(v["foot_height_m"]), float(v["root_tilt_p99_deg"]))
+                        for s, v in self.style_stats.items()}
+        """Per style: the floor and tilt limit that keep long dances upright (empty: no stabilising)."""
+        if not self.posture:
+            log.warning("%s stores no per-style posture facts (metadata['style_stats']); dances are not kept "
+                        "upright or on the floor (stamp it: python -m training.stamp)", source)
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "Generator":
+    def load(cls, path: str | Path | None = None, *, grounding: float = DEFAULT_GROUNDING) -> "Generator":
         """Load a checkpoint (``None``: the shipped one); :class:`CheckpointError` if missing or bad."""
         path = Path(path) if path is not None else DEFAULT_CHECKPOINT
-        return cls(load_checkpoint(path), source=str(path))
+        return cls(load_checkpoint(path), source=str(path), grounding=grounding)
+
+    def beat_interval_hint_s(self, style: str) -> float | None:
+        """The style's median beat interval in the training data (None for checkpoints without it)."""
+        self._style_id(style)
+        value = self.style_stats.get(style, {}).get("beat_interval_s")
+        return None if value is None else float(value)
 
     # ------------------------------------------------------------------ streaming
     def _style_id(self, style: str) -> int:
@@ -126,8 +149,14 @@ class Generator:
             rot, trans, model_state = self.model.step(
                 state.model, torch.from_numpy(music).unsqueeze(0), torch.tensor([float(interval_s)]),
                 _noise(state.seed, state.beats, self.config.noise_dim), torch.tensor([state.style_id]))
-        beat = GeneratedBeat(rotations=rot[0].numpy().astype(np.float32),
-                             root_translation=trans[0].numpy().astype(np.float32))
+        rot_np, trans_np = rot[0].numpy().astype(np.float32), trans[0].numpy().astype(np.float32)
+        posture = self.posture.get(self.styles[state.style_id])
+        if posture is not None:
+            rot_np, trans_np = stabilise_beat(rot_np, trans_np, posture, grounding=self.grounding,
+                                              offsets=self.rest_offsets)
+            model_state = replace(model_state, rotations=torch.from_numpy(rot_np[-1:].copy()),
+                                  root_translation=torch.from_numpy(trans_np[-1:].copy()))
+        beat = GeneratedBeat(rotations=rot_np, root_translation=trans_np)
         return beat, GeneratorState(model=model_state, style_id=state.style_id, seed=state.seed,
                                     beats=state.beats + 1)
 
@@ -224,11 +253,13 @@ def retime_beats(rotations: np.ndarray, root_translation: np.ndarray, beat_times
 
 
 def dance_to_audio(audio_path: str | Path, *, generator: Generator, style: str, seed: int = 0,
-                   fps: float = 25.0) -> tuple[Motion, np.ndarray]:
+                   fps: float = 25.0, beats_s: np.ndarray | None = None) -> tuple[Motion, np.ndarray]:
     """Generate a dance for a song file (mp3, wav, flac, ...) offline.
 
-    The features are :func:`mdot_live.features.extract_features` of the whole song and the beats
-    librosa's offline tracker (:func:`mdot_live.features.offline_beats`), as in training.
+    The features are :func:`mdot_live.features.extract_features` of the whole song and, unless
+    ``beats_s`` is given, the beats librosa's offline tracker (:func:`mdot_live.features.offline_beats`)
+    brought to the style's beat level (:func:`mdot_live.beat_level.fix_beat_level`), as in training;
+    ``motion.meta["beat_level_fix"]`` says what that did.
 
     Returns
     -------
@@ -243,15 +274,29 @@ def dance_to_audio(audio_path: str | Path, *, generator: Generator, style: str, 
     DataError
         When the song has fewer than two beats.
     """
+    from mdot_live.beat_level import fix_beat_level
     from mdot_live.features import beat_features, extract_features, load_audio, offline_beats
 
     cfg = generator.feature_config
     y = load_audio(audio_path, sr=cfg.sr)
     frames, _ = extract_features(y=y, sr=cfg.sr, config=cfg)
-    beats = offline_beats(path=audio_path)
+    fix: dict | str | None = "beats given"
+    if beats_s is not None:
+        beats = np.sort(np.asarray(beats_s, dtype=np.float64).reshape(-1))
+    else:
+        beats = offline_beats(path=audio_path)
+        hint = generator.beat_interval_hint_s(style)
+        if hint is None:
+            fix = "not checked: the checkpoint stores no style beat intervals"
+            log.warning("%s has no per-style beat intervals; the beat level of %s is not checked (a waltz "
+                        "tracked at eighth notes will dance at double tempo)", generator.source, audio_path)
+        else:
+            beats, fix = fix_beat_level(beats, start_s=0.0, end_s=len(y) / cfg.sr, hint_s=hint,
+                                        onset=frames[:, cfg.onset_column], onset_fps=cfg.fps)
     if len(beats) < 2:
         raise DataError(f"{audio_path}: found {len(beats)} beat(s); a dance needs at least two")
     segments = beat_features(frames, feature_fps=cfg.fps, beat_times_s=beats, frames_per_beat=generator.frames_per_beat)
     motion = generator.generate(segments, np.diff(beats), style, seed, start_s=float(beats[0]), fps=fps)
     motion.meta["audio"] = str(audio_path)
+    motion.meta["beat_level_fix"] = fix
     return motion, beats

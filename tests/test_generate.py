@@ -148,3 +148,30 @@ def test_dance_to_audio_and_cli(gen_path, tmp_path):
                      str(tmp_path / "x.gif")]) == 1  # unknown format: a clear error, exit code 1
     assert cli_main(["generate", "--audio", str(tmp_path / "none.wav"), "--checkpoint", str(gen_path), "--out",
                      str(out)]) == 1
+
+
+def test_dance_to_audio_brings_eighth_note_beats_to_the_style_level(gen_path, tmp_path):
+    """A song tracked at twice the style's tempo dances at the style's tempo (as in training)."""
+    from mdot_live.checkpoint import load_checkpoint
+
+    song = tmp_path / "eighths.wav"
+    clicks = _click_song(song, tempo_bpm=120.0, duration_s=10.0)
+    ckpt = load_checkpoint(gen_path)
+    ckpt.metadata["style_stats"] = {s: {"beat_interval_s": 1.0, "foot_height_m": 0.0, "root_tilt_p99_deg": 40.0}
+                                    for s in ckpt.styles}
+    gen = Generator(ckpt)
+    plain_beats = dance_to_audio(song, generator=Generator.load(gen_path), style="waltz")[1]
+    motion, beats = dance_to_audio(song, generator=gen, style="waltz")
+    assert np.median(np.diff(plain_beats)) == pytest.approx(0.5, abs=0.02)  # librosa counts every click
+    assert np.median(np.diff(beats)) == pytest.approx(1.0, abs=0.04)
+    assert motion.meta["beat_level_fix"]["action"] == "halved"
+    given = clicks[::3]
+    motion, beats = dance_to_audio(song, generator=gen, style="waltz", beats_s=given)
+    np.testing.assert_array_equal(beats, given)
+    assert motion.duration_s == pytest.approx(given[-1] - 1.5 / 10, abs=0.05)  # up to the last key pose
+    beat_file = tmp_path / "beats.txt"
+    beat_file.write_text("# time_s\n" + "".join(f"{t:.3f}\n" for t in given))
+    out = tmp_path / "given.npz"
+    assert cli_main(["generate", "--audio", str(song), "--style", "waltz", "--checkpoint", str(gen_path),
+                     "--beats", str(beat_file), "--out", str(out)]) == 0
+    assert load_npz(out).num_frames == motion.num_frames

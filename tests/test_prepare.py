@@ -153,19 +153,3 @@ def test_prepare_one_shared_sequence(dance_dataset, tmp_path):
     seq = report["sequences"]["DANCE_W_22"]
     assert seq["ik_bone_direction_error_deg"]["mean"] < 1.0 and seq["ik_mpjpe_cm"] < 4.0
     assert seq["retiming"]["after"]["ratio"] > seq["retiming"]["after"]["chance_ratio"]
-
-
-def test_beat_level_fix_halves_doubles_or_keeps():
-    from training.prepare import _fix_beat_level
-
-    onset = np.zeros(50 * 30)
-    beats = np.arange(0.3, 20.0, 0.3)  # tracked at twice a 0.6 s style tempo
-    onset[np.round(beats[1::2] * 50).astype(int) - 1] = 1.0  # the odd beats are the strong ones
-    fixed, info = _fix_beat_level(beats, start_s=1.0, end_s=19.0, hint_s=0.6, onset=onset, onset_fps=50.0)
-    assert info["action"] == "halved" and info["kept_parity"] == 1 and np.allclose(fixed, beats[1::2])
-    slow = np.arange(0.0, 20.0, 1.2)
-    fixed, info = _fix_beat_level(slow, start_s=1.0, end_s=19.0, hint_s=0.6, onset=onset, onset_fps=50.0)
-    assert info["action"] == "doubled" and np.allclose(np.diff(fixed), 0.6)
-    same = np.arange(0.0, 20.0, 0.62)
-    fixed, info = _fix_beat_level(same, start_s=1.0, end_s=19.0, hint_s=0.6, onset=onset, onset_fps=50.0)
-    assert info is None and fixed is same

@@ -110,6 +110,35 @@ def test_checkpoint_runs_in_the_generator(tmp_path):
     assert load_checkpoint(final).training_state is None  # the export drops the optimiser
 
 
+def test_export_stores_style_stats_and_stamp_adds_them_to_older_checkpoints(tmp_path):
+    from mdot_live.checkpoint import save_checkpoint
+    from mdot_live.posture import foot_height_m, root_tilt_deg
+    from training.stamp import stamp_checkpoint
+    from training.train import style_stats
+
+    segs = _segments()
+    final = train(tiny_config(tmp_path, epochs=1), segments=segs, progress=False)
+    stats = load_checkpoint(final).metadata["style_stats"]
+    data = build_window_data(segs, beats_per_sample=2, context_beats=3)
+    assert stats == style_stats(data)
+    for s_id, style in enumerate(data.styles):
+        if style not in stats:
+            assert not bool((data.style_id == s_id).any())
+            continue
+        mask = data.style_id == s_id
+        rot = data.rotations[mask].flatten(0, 1).double().numpy()
+        trans = data.root_translation[mask].flatten(0, 1).double().numpy()
+        assert stats[style]["beat_interval_s"] == pytest.approx(float(np.median(data.duration_s[mask].numpy())))
+        assert stats[style]["foot_height_m"] == pytest.approx(float(np.median(foot_height_m(rot, trans))))
+        assert stats[style]["root_tilt_p99_deg"] == pytest.approx(float(np.percentile(root_tilt_deg(rot[:, 0]), 99)))
+    old = load_checkpoint(final)
+    del old.metadata["style_stats"]
+    path = save_checkpoint(tmp_path / "old.pt", old)
+    assert stamp_checkpoint(path, stats) and load_checkpoint(path).metadata["style_stats"] == stats
+    assert not stamp_checkpoint(path, {})  # already stamped: left as it is
+    np.testing.assert_array_equal(load_checkpoint(path).weights["out.bias"], old.weights["out.bias"])
+
+
 @pytest.mark.parametrize("method", ["lstm_l2", "wgan"])
 def test_baselines_train_and_export(tmp_path, method):
     cfg = tiny_config(tmp_path, method=method, epochs=1, n_critic=2)
@@ -132,13 +161,14 @@ def test_config_errors(tmp_path):
         load_train_config(tmp_path / "missing.yaml")
 
 
-@pytest.mark.parametrize("name,epochs", [("mdot", 150), ("no_gw", 150), ("lstm_l2", 150), ("wgan", 150),
-                                         ("mdot_v2", 50), ("no_gw_v2", 50), ("mdot_v3", 50)])
-def test_shipped_configs_load(name, epochs):
+@pytest.mark.parametrize("name,epochs,batch", [("mdot", 150, 128), ("no_gw", 150, 128), ("lstm_l2", 150, 128),
+                                               ("wgan", 150, 128), ("mdot_v2", 50, 128), ("no_gw_v2", 50, 128),
+                                               ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192)])
+def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.paths import CONFIG_DIR
 
     cfg = load_train_config(CONFIG_DIR / "train" / f"{name}.yaml")
-    assert cfg.batch_size == 128 and cfg.epochs == epochs
+    assert cfg.batch_size == batch and cfg.epochs == epochs
 
 
 def _free_port() -> int:

@@ -828,14 +828,10 @@ def music_sequence(path: str | Path, feature_config) -> EvalSequence:
 
 def read_beat_annotation(audio_path: str | Path) -> np.ndarray | None:
     """Beat times (s) from ``<song>.beats`` beside the audio (first column per line), if present."""
+    from mdot_live.beat_level import read_beat_times
+
     path = Path(audio_path).with_suffix(".beats")
-    if not path.is_file():
-        return None
-    try:
-        times = [float(line.split()[0]) for line in path.read_text().splitlines() if line.strip()]
-    except (ValueError, IndexError) as exc:
-        raise DataError(f"{path}: not a beat annotation (one 'time_s [beat_in_bar]' per line): {exc}") from exc
-    return np.asarray(times, float)
+    return read_beat_times(path) if path.is_file() else None
 
 
 def swapped_music(sequences: Sequence[EvalSequence]) -> list[EvalSequence]:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mdot_live.beat_level import fix_beat_level as _fix_beat_level  # noqa: F401 (also used by benchmarks)
 from mdot_live.errors import AudioError, DataError, MdotError
 from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats
 from mdot_live.paths import cache_dir as default_cache_dir
@@ -78,10 +79,10 @@ class PreparedSequence:
 
 def _code_fingerprint() -> str:
     h = hashlib.sha1(PREP_VERSION.encode())
-    from mdot_live import features
+    from mdot_live import beat_level, features
     from training import metrics
 
-    for mod in (dataset, ik, retime, features, metrics):  # every module whose code shapes the output
+    for mod in (dataset, ik, retime, features, metrics, beat_level):  # every module whose code shapes the output
         h.update(inspect.getsource(mod).encode())
     h.update(inspect.getsource(prepare_sequence).encode())
     h.update(np.asarray(CANONICAL_BONE_LENGTHS_M, dtype=np.float64).tobytes())
@@ -128,30 +129,6 @@ def _motion_beats(positions: np.ndarray, beat_interval_hint_s: float | None = No
                                           start_bpm=60.0 / beat_interval_hint_s, std_bpm=0.25)[0])
     _, beats = librosa.beat.beat_track(onset_envelope=env, sr=DANCE_FPS, hop_length=1, units="time", bpm=bpm)
     return np.asarray(beats, dtype=np.float64)
-
-
-def _fix_beat_level(beats_s: np.ndarray, *, start_s: float, end_s: float, hint_s: float, onset: np.ndarray,
-                    onset_fps: float) -> tuple[np.ndarray, dict | None]:
-    """Bring a beat track tracked at twice or half its style's tempo to the style's level.
-
-    Twice (median interval within a quarter octave of ``hint_s / 2``): every other beat is kept,
-    the parity with the larger summed onset strength at its beats (a music-only choice). Half:
-    a beat is inserted halfway between neighbours. Otherwise the beats are returned unchanged.
-    """
-    inside = beats_s[(beats_s >= start_s) & (beats_s <= end_s)]
-    if inside.size < 4:
-        return beats_s, None
-    ibi = float(np.median(np.diff(inside)))
-    level = np.log2(ibi / hint_s)
-    if abs(level + 1) < 0.25:
-        idx = np.clip(np.round(beats_s * onset_fps).astype(int) - 1, 0, len(onset) - 1)
-        strength = [float(onset[idx[p::2]].sum()) for p in (0, 1)]
-        parity = int(np.argmax(strength))
-        return beats_s[parity::2], {"from_interval_s": ibi, "action": "halved", "kept_parity": parity}
-    if abs(level - 1) < 0.25:
-        mids = 0.5 * (beats_s[:-1] + beats_s[1:])
-        return np.sort(np.concatenate([beats_s, mids])), {"from_interval_s": ibi, "action": "doubled"}
-    return beats_s, None
 
 
 def _is_octave_off(interval_s: float | None, median_s: float | None) -> bool:

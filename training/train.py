@@ -234,6 +234,28 @@ def music_stats(data: WindowData) -> tuple[torch.Tensor, torch.Tensor]:
     return rows.mean(0).float(), rows.std(0).clamp_min(1e-3).float()
 
 
+def style_stats(data: WindowData) -> dict[str, dict[str, float]]:
+    """Per style, facts of its training poses that the runtime uses (:class:`mdot_live.generator.Generator`).
+
+    ``beat_interval_s``: median beat interval (the beat-level hint of ``mdot generate``);
+    ``foot_height_m``: median height of the lowest ankle or toe joint (the data's floor is not at 0);
+    ``root_tilt_p99_deg``: 99th percentile of the pelvis tilt from upright (the posture limit).
+    """
+    from mdot_live.posture import foot_height_m, root_tilt_deg
+
+    out = {}
+    for s_id, style in enumerate(data.styles):
+        mask = data.style_id == s_id
+        if not bool(mask.any()):
+            continue
+        rot = data.rotations[mask].flatten(0, 1).double().numpy()
+        trans = data.root_translation[mask].flatten(0, 1).double().numpy()
+        out[style] = {"beat_interval_s": float(np.median(data.duration_s[mask].numpy())),
+                      "foot_height_m": float(np.median(foot_height_m(rot, trans))),
+                      "root_tilt_p99_deg": float(np.percentile(root_tilt_deg(rot[:, 0]), 99))}
+    return out
+
+
 def seed_pose_bank(data: WindowData, per_style: int = 32, seed: int = 0) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
     """Start poses per style (canonical, drawn from real window starts) for ``Generator.init``."""
     rng = np.random.default_rng(seed)
@@ -535,6 +557,7 @@ class Trainer:
             "train_sequences": self.data.names,
             "train_beats": int(self.data.rotations.shape[0]), "windows": int(len(self.data.gen_starts)),
             "processes": self.world, "commit": _git_commit(), "torch": str(torch.__version__),
+            "style_stats": style_stats(self.data),
         }
         state = None
         if with_state:

@@ -17,6 +17,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--style", default="waltz", help="waltz, tango, cha-cha or rumba (default waltz)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--checkpoint", type=Path, default=None, help="generator checkpoint (default: the shipped one)")
+    p.add_argument("--beats", type=Path, default=None,
+                   help="beat times to dance to, one per line (e.g. from `mdot beats --out`); default: librosa's "
+                        "offline beats brought to the style's beat level")
     p.add_argument("--out", required=True, type=Path, help="output file: .npz (AIST++ keys), .bvh or .mp4")
     p.set_defaults(func=run)
 
@@ -33,10 +36,18 @@ def run(args) -> int:
     from mdot_live.generator import Generator, dance_to_audio
 
     gen = Generator.load(args.checkpoint)
-    motion, beats = dance_to_audio(args.audio, generator=gen, style=args.style, seed=args.seed)
+    given = None
+    if args.beats is not None:
+        from mdot_live.beat_level import read_beat_times
+
+        given = read_beat_times(args.beats)
+    motion, beats = dance_to_audio(args.audio, generator=gen, style=args.style, seed=args.seed, beats_s=given)
     write_motion(args.out, motion, audio=args.audio, offsets=gen.rest_offsets)
+    fix = motion.meta.get("beat_level_fix")
+    level = (f"beats {fix['action']} from a {fix['from_interval_s']:.2f} s interval" if isinstance(fix, dict)
+             else fix or "beats at the style's level")
     print(f"{args.out}: {motion.num_frames} frames ({motion.duration_s:.1f} s, {len(beats)} beats, "
-          f"style {args.style}, seed {args.seed})")
+          f"style {args.style}, seed {args.seed}; {level})")
     return 0
 
 
