@@ -7,10 +7,13 @@ control loop on its own thread, the generator stepping once per beat) and prints
   phase left the control loop, minus the true beat time of the audio; with the budget broken
   down per beat (tracker announcement vs the true beat, waiting for the audio block to complete,
   block delivery, features, tracker, model step, queue until the pose is due);
-- control-loop jitter p50/p99 at the control rate while the model runs, against a baseline run of
-  the same loop in the same process with no audio, features or model (ratio printed);
-- model step p50/p99 on one torch thread over many steps, against the same steps on the default
-  number of threads (ratio printed).
+- control-loop jitter p50/p99 and underruns at the control rate while the model runs, where the
+  poses leave (a clocked null sink in its own process, as the simulator and the robot run in
+  ``mdot perform``: the live process queues each pose ``queue_lead_s`` ahead), against a baseline
+  run of the same loop with no audio, features or model (ratio printed);
+- model step p50/p99 (wall and thread CPU time) on one torch thread over many steps, now and with
+  the decoder as it was before its 6D feedback change (interleaved in the same run, ratio
+  printed), and on the default number of threads.
 
 Usage::
 
@@ -54,6 +57,9 @@ def load_generator(args):
 class NullSink:
     """Takes poses and does nothing (the loop's own cost is what is measured)."""
 
+    def __init__(self, **_):
+        pass
+
     def open(self):
         return self
 
@@ -64,37 +70,75 @@ class NullSink:
         pass
 
 
-def control_baseline(rate_hz: float, duration_s: float, priority: int | None) -> tuple[float, float]:
-    """Jitter p50/p99 (ms) of the control loop alone: scheduler idle, nothing else running."""
+def null_process():
+    """A :class:`NullSink` in its own process on its own clock (where the poses leave)."""
+    from mdot_live.process_sink import ProcessSink
+
+    return ProcessSink(NullSink, name="null sink", clocked=True)
+
+
+def control_baseline(rate_hz: float, duration_s: float, priority: int | None,
+                     lead_s: float) -> tuple[float, float, int]:
+    """Jitter p50/p99 (ms) and underruns where the poses leave, the control loop alone: scheduler
+    idle, nothing else running."""
     from mdot_live.control_loop import ControlLoop
     from mdot_live.scheduler import Scheduler
 
-    loop = ControlLoop(Scheduler(), [NullSink()], rate_hz=rate_hz, realtime_priority=priority)
+    sink = null_process().open()
+    loop = ControlLoop(Scheduler(), [sink], rate_hz=rate_hz, realtime_priority=priority, lead_s=lead_s)
     loop.start(time.perf_counter())
     time.sleep(duration_s)
     loop.stop()
+    sink.close()
     if loop.error is not None:
         raise loop.error
-    return loop.stats.jitter_percentile_ms(50), loop.stats.jitter_percentile_ms(99)
+    return pct(sink.jitter_s * 1e3, 50), pct(sink.jitter_s * 1e3, 99), sink.underruns
 
 
-def step_timing(gen, n_steps: int, threads: int) -> np.ndarray:
-    """Wall time (ms) of ``n_steps`` generator steps on ``threads`` torch threads."""
+def step_timing(gen, n_steps: int, threads: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wall and thread CPU time (ms) of ``n_steps`` generator steps on ``threads`` torch threads."""
+    return ab_step_timing(gen, n_steps, threads, {"now": gen.model._decode_beat})["now"]
+
+
+def ab_step_timing(gen, n_steps: int, threads: int, decoders: dict) -> dict:
+    """Wall and thread CPU time (ms) of ``n_steps`` steps with each of ``decoders`` (name ->
+    bound ``_decode_beat``), interleaved in blocks of 50 steps so that all see the same load."""
     before = torch.get_num_threads()
     torch.set_num_threads(threads)
     rng = np.random.default_rng(0)
     dim = gen.feature_config.dim
-    state = gen.init(gen.styles[0], 0)
-    times = []
+    states = {name: gen.init(gen.styles[0], 0) for name in decoders}
+    times = {name: ([], []) for name in decoders}
+    original = gen.model._decode_beat
     try:
-        for _ in range(n_steps):
-            music = rng.standard_normal((10, dim)).astype(np.float32)
-            t0 = time.perf_counter()
-            _, state = gen.step(state, music, 0.5)
-            times.append((time.perf_counter() - t0) * 1e3)
+        for _ in range(max(1, n_steps // 50)):
+            for name, decode in decoders.items():
+                gen.model._decode_beat = decode
+                for _ in range(50):
+                    music = rng.standard_normal((10, dim)).astype(np.float32)
+                    t0, c0 = time.perf_counter(), time.thread_time()
+                    _, states[name] = gen.step(states[name], music, 0.5)
+                    times[name][0].append((time.perf_counter() - t0) * 1e3)
+                    times[name][1].append((time.thread_time() - c0) * 1e3)
     finally:
+        gen.model._decode_beat = original
         torch.set_num_threads(before)
-    return np.asarray(times[10:])  # the first steps warm up the allocator
+    # the first steps warm up the allocator
+    return {name: (np.asarray(w[10:]), np.asarray(c[10:])) for name, (w, c) in times.items()}
+
+
+def round_trip_decoder(gen):
+    """The decoder as it was before the 6D feedback change (a matrix and back per frame), bound
+    to ``gen.model``: the oracle of tests/test_model_decode.py, loaded from there."""
+    import importlib.util
+    import types
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tests" / "test_model_decode.py"
+    spec = importlib.util.spec_from_file_location("_round_trip_oracle", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return types.MethodType(module._round_trip_decode_beat, gen.model)
 
 
 def pct(x, q) -> float:
@@ -127,22 +171,26 @@ def main() -> None:
           f"tracker {args.tracker}; control priority {args.realtime_priority or 'normal'}; sinks: {'simulator + ' if args.sim else ''}null; torch {torch.__version__}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
-    base50, base99 = control_baseline(args.rate, min(10.0, args.duration_s), args.realtime_priority)
-    print(f"control loop alone      jitter p50 {base50:6.3f} ms  p99 {base99:6.3f} ms   (baseline)")
-
     config = PerformanceConfig(style=style, control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
+    base50, base99, base_under = control_baseline(args.rate, min(10.0, args.duration_s), args.realtime_priority,
+                                                  config.queue_lead_s)
+    print(f"control loop alone      jitter p50 {base50:6.3f} ms  p99 {base99:6.3f} ms   "
+          f"{base_under} underruns (baseline)")
+
     tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
     source = ArraySource(music.y, sr=fc.sr, play=False, name="demo music")
-    sinks = [NullSink()]
+    sinks = [null_process()]
     if args.sim:
         from mdot_live.sinks import open_sim_process
 
-        sinks.append(open_sim_process(rate_hz=args.rate))
+        sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
     perf = Performance(source, gen, sinks, config=config, tracker=tracker)
     report = perf.run()
     print(f"control loop + live run jitter p50 {report.jitter_p50_ms:6.3f} ms  p99 {report.jitter_p99_ms:6.3f} ms   "
           f"ratio p99 {report.jitter_p99_ms / base99:5.2f}x baseline; {report.underruns} underruns in "
-          f"{report.ticks} ticks; {report.dropped_blocks} dropped blocks"
+          f"{report.ticks} ticks; {report.dropped_blocks} dropped blocks; live process: poses "
+          f"{config.queue_lead_s * 1e3:.0f} ms ahead, {report.late_poses} a period late, longest wake-up delay "
+          f"{report.stall_max_ms:.1f} ms"
           + (f"; simulator took {sinks[1].sent} poses, skipped {sinks[1].skipped}" if args.sim else ""))
 
     truth = music.beat_times_s
@@ -175,14 +223,21 @@ def main() -> None:
     print(f"  poses ready before their beat          {pct(ready_lead, 50):+8.2f} {pct(ready_lead, 99):+8.2f}   "
           f"({np.mean(ready_lead > 0) * 100:.0f} % of beats ready in time)")
 
-    one = step_timing(gen, args.steps, 1)
+    ab = ab_step_timing(gen, args.steps, 1, {"round trip (before)": round_trip_decoder(gen),
+                                              "now": gen.model._decode_beat})
+    for name, (wall, cpu) in ab.items():
+        print(f"model step, 1 thread, {name:20s} wall p50 {pct(wall, 50):6.3f} ms  p99 {pct(wall, 99):6.3f} ms  "
+              f"(target p99 < 5 ms: {pct(wall, 99) / 5.0:4.2f}x of it); thread CPU p50 {pct(cpu, 50):6.3f} "
+              f"p99 {pct(cpu, 99):6.3f} ms; {len(wall)} steps")
+    (w0, c0), (w1, c1) = ab.values()
+    print(f"model step now / before: wall p50 {pct(w1, 50) / pct(w0, 50):4.2f}x, "
+          f"p99 {pct(w1, 99) / pct(w0, 99):4.2f}x; "
+          f"CPU p50 {pct(c1, 50) / pct(c0, 50):4.2f}x, p99 {pct(c1, 99) / pct(c0, 99):4.2f}x")
+    one = ab["now"][0]
     many_threads = default_threads
-    many = step_timing(gen, args.steps, many_threads)
-    print(f"model step, 1 thread     p50 {pct(one, 50):6.3f} ms  p99 {pct(one, 99):6.3f} ms  (target p99 < 5 ms: "
-          f"{pct(one, 99) / 5.0:4.2f}x of it)")
+    many, _ = step_timing(gen, args.steps, many_threads)
     print(f"model step, {many_threads} threads    p50 {pct(many, 50):6.3f} ms  p99 {pct(many, 99):6.3f} ms  "
           f"(1 thread / {many_threads} threads p99 ratio {pct(one, 99) / pct(many, 99):4.2f})")
-
 
 if __name__ == "__main__":
     main()

@@ -90,7 +90,7 @@ def main() -> None:
     out = Path(tempfile.mkdtemp(prefix="mdot-soak-"))
     sinks = [Recorder(out / "soak.npz", rate_hz=args.rate)]
     if args.sim:
-        sinks.append(open_sim_process(rate_hz=args.rate))
+        sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
     config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
     tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
     perf = Performance(ArraySource(music.y, sr=fc.sr, play=False, name="soak music"), gen, sinks,
@@ -115,10 +115,17 @@ def main() -> None:
     t = np.array([s[0] for s in samples])
     own = np.array([s[1] for s in samples])
     kids = np.array([s[2] for s in samples])
+    where = "the simulator's process (clocked)" if args.sim else "the control thread"
     print(f"dropped audio blocks {report.dropped_blocks} of {report.blocks + report.dropped_blocks}; "
-          f"underruns {report.underruns} in {report.ticks} ticks; "
+          f"underruns {report.underruns} in {report.ticks} ticks, where the poses leave ({where}); "
           f"jitter p50 {report.jitter_p50_ms:.3f} ms p99 {report.jitter_p99_ms:.3f} ms; "
           f"load average at the end {os.getloadavg()[0]:.1f}")
+    st = perf.control.stats
+    stalls = np.asarray(st.stalls_s) * 1e3
+    print(f"live process: poses computed {perf.control.lead_s * 1e3:.0f} ms ahead; {report.late_poses} computed a "
+          f"period or more after they were due; wake-ups a period or more late: {stalls.size}"
+          + (f" (ms: {', '.join(f'{v:.1f}' for v in sorted(stalls)[-12:])})" if stalls.size else "")
+          + f"; longest {report.stall_max_ms:.1f} ms")
     after = t >= 60.0
     for label, m in (("process tree", own + kids), ("live process", own), ("children", kids)):
         if not after.any():
@@ -134,7 +141,10 @@ def main() -> None:
     print(f"beats danced {len(report.beats)}; recording {out / 'soak.npz'}")
     if args.sim:
         bg = sinks[1]
-        print(f"simulator (own process): {bg.sent} poses simulated, {bg.skipped} skipped (it was busy)")
+        print(f"simulator (own process, own clock): {bg.due} ticks due, {bg.sent} poses simulated, "
+              f"{bg.skipped} skipped "
+              f"(a send ran past the next deadline), {bg.late_ticks} late wake-ups, {bg.dry_ticks} dry (no pose queued "
+              f"in time)")
 
 
 if __name__ == "__main__":

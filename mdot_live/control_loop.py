@@ -1,10 +1,18 @@
 """The fixed-rate control loop: one pose from the scheduler to every sink per tick.
 
-Tick ``k`` belongs to stream time ``k / rate_hz``. In real time a thread sleeps until each tick's
-deadline (``start_wall_s + k / rate_hz`` on ``time.perf_counter``), measures how late it woke
-(jitter), and counts an underrun when a deadline was missed by a whole period (the tick is then
-skipped rather than bunched). Without a clock (``--fast``), :meth:`ControlLoop.run_until` emits the
-ticks up to a stream time on the caller's thread, so a file-driven run is deterministic.
+Tick ``k`` belongs to stream time ``k / rate_hz`` and is due at ``start_wall_s + k / rate_hz`` on
+``time.perf_counter``. In real time a thread computes each tick's pose ``lead_s`` before it is due
+and hands it to every sink. A *clocked* sink (``sink.clocked``: a
+:class:`~mdot_live.process_sink.ProcessSink` on its own clock in its own process) queues it and
+sends it at its due time there, so a stall of this process (its GIL held by another thread that
+the machine pre-empted) costs nothing unless it outlasts the lead. Other sinks get the pose when it
+is computed (``lead_s`` early: a recorder files it by its time).
+
+Underruns: the thread counts a tick it reached a whole period or more after the tick was due (the
+tick is skipped rather than bunched; :attr:`ControlStats.underruns`); a clocked sink counts the
+ticks whose pose did not leave on time there. Jitter: how late the thread woke for each tick.
+Without a clock (``--fast``), :meth:`ControlLoop.run_until` emits the ticks up to a stream time on
+the caller's thread, so a file-driven run is deterministic.
 
 Beat markers: the stream registers the content phase at which each beat's pose is due; the loop
 records the stream time at which the first pose at or past it leaves, for the latency figures.
@@ -30,15 +38,18 @@ MAX_RATE_HZ = 200.0
 
 @dataclass
 class ControlStats:
-    """Counters of the control loop; ``jitter_s`` holds the most recent ``capacity`` wake-up delays."""
+    """Counters of the control loop; ``jitter_s`` holds the most recent ``capacity`` wake-up delays,
+    ``stalls_s`` those of a period or more (hidden from a clocked sink while under the lead)."""
 
     ticks: int = 0
     underruns: int = 0
     capacity: int = 60_000
     jitter_s: deque = field(default_factory=deque)
+    stalls_s: deque = field(default_factory=deque)
 
     def __post_init__(self) -> None:
         self.jitter_s = deque(maxlen=self.capacity)
+        self.stalls_s = deque(maxlen=self.capacity)
 
     def jitter_percentile_ms(self, q: float) -> float:
         """``q``-th percentile of the recorded wake-up delays, in milliseconds (nan when none)."""
@@ -58,13 +69,17 @@ class ControlLoop:
     rate_hz : float
         Ticks per second, up to 200 (default 50).
     realtime_priority : int, optional
-        Run the real-time thread under ``SCHED_FIFO`` at this priority (1-99; Linux, needs root
-        or CAP_SYS_NICE). It sleeps between ticks, so it takes little CPU from anything else; on a
-        loaded machine it keeps the ticks on time. A refusal stops the loop with ConfigError.
+        Run the real-time thread (and the clocked sinks' processes) under ``SCHED_FIFO`` at this
+        priority (1-99; Linux, needs root or CAP_SYS_NICE). It sleeps between ticks, so it takes
+        little CPU from anything else; on a loaded machine it keeps the ticks on time. A refusal
+        stops the loop with ConfigError.
+    lead_s : float
+        How long before its due time each tick's pose is computed (real time, and
+        :meth:`run_until`'s callers add it to the audio heard, so both see the same timing).
     """
 
     def __init__(self, scheduler: Scheduler, sinks: list, *, rate_hz: float = 50.0,
-                 realtime_priority: int | None = None) -> None:
+                 realtime_priority: int | None = None, lead_s: float = 0.0) -> None:
         if not 0 < rate_hz <= MAX_RATE_HZ:
             raise ValueError(f"control rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
         self.scheduler = scheduler
@@ -74,6 +89,9 @@ class ControlLoop:
             raise ValueError(f"real-time priority must be 1..99, got {realtime_priority}")
         self.realtime_priority = realtime_priority
         self.period_s = 1.0 / self.rate_hz
+        if not 0.0 <= lead_s <= 0.5:
+            raise ValueError(f"control lead must be in [0, 0.5] s, got {lead_s}")
+        self.lead_s = float(lead_s)
         self.stats = ControlStats()
         self.next_tick = 0
         self.last_pose: ScheduledPose | None = None
@@ -128,9 +146,16 @@ class ControlLoop:
         # Ticks already past when the loop starts are not underruns: begin at the next one.
         elapsed = time.perf_counter() - self.start_wall_s
         self.next_tick = max(self.next_tick, int(np.ceil(elapsed * self.rate_hz)))
+        for sink in self.clocked_sinks:
+            sink.start_clock(self.start_wall_s, self.period_s, self.realtime_priority)
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="mdot-control", daemon=True)
         self._thread.start()
+
+    @property
+    def clocked_sinks(self) -> list:
+        """The sinks that send each pose at its due time on their own clock."""
+        return [s for s in self.sinks if getattr(s, "clocked", False)]
 
     def _run(self) -> None:
         try:
@@ -140,23 +165,26 @@ class ControlLoop:
                 except (OSError, AttributeError) as exc:
                     raise ConfigError(f"cannot run the control loop at real-time priority "
                                       f"{self.realtime_priority} (needs Linux and root or CAP_SYS_NICE): {exc}") from exc
+            lead = self.lead_s
             while not self._stop.is_set():
                 t_stream = self.next_tick * self.period_s
-                deadline = self.start_wall_s + t_stream
-                left = deadline - time.perf_counter()
+                due = self.start_wall_s + t_stream
+                left = due - lead - time.perf_counter()
                 if left > 0:
                     if self._stop.wait(left):
                         break
                 now = time.perf_counter()
-                late = now - deadline
-                if late >= self.period_s:  # missed at least one deadline: skip, don't bunch
-                    missed = int(late // self.period_s)
+                if now - (due - lead) >= self.period_s:
+                    self.stats.stalls_s.append(now - (due - lead))
+                if now - due >= self.period_s:  # missed at least one due time: skip, don't bunch
+                    missed = int((now - due) // self.period_s)
                     self.stats.underruns += missed
                     self.next_tick += missed
                     t_stream = self.next_tick * self.period_s
-                    late -= missed * self.period_s
-                self.stats.jitter_s.append(max(late, 0.0))
-                self.tick(t_stream, emitted_s=now - self.start_wall_s)
+                    due = self.start_wall_s + t_stream
+                self.stats.jitter_s.append(max(now - (due - lead), 0.0))
+                # A queued pose leaves at its due time; one sent now leaves now.
+                self.tick(t_stream, emitted_s=t_stream if lead > 0 else now - self.start_wall_s)
                 self.next_tick += 1
         except BaseException as exc:  # a failing sink stops the loop; the stream re-raises it
             self.error = exc

@@ -31,10 +31,11 @@ from mdot_live.errors import MdotError
 from mdot_live.motion import Motion, save_npz
 from mdot_live.skeleton import NUM_JOINTS
 
-__all__ = ["BackgroundSink", "Recorder", "StatusLine", "open_robot_sink", "open_sim_process", "open_sim_sink",
-           "render_recording"]
+__all__ = ["BackgroundSink", "POSE_ROW", "Recorder", "StatusLine", "open_robot_process", "open_robot_sink",
+           "open_sim_process", "open_sim_sink", "render_recording"]
 
-_ROW = NUM_JOINTS * 9 + 3  # float32 values per recorded pose: rotations then root translation
+POSE_ROW = NUM_JOINTS * 9 + 3
+"""float32 values per pose row (recorder spill file, process sinks' shared memory): rotations, root translation."""
 
 
 class Recorder:
@@ -99,11 +100,11 @@ class Recorder:
         self._fh.close()
         self._fh = None
         data = np.fromfile(self.spill_path, dtype=np.float32)
-        n = data.size // _ROW
+        n = data.size // POSE_ROW
         if n == 0:
             self.spill_path.unlink(missing_ok=True)
             return None
-        data = data[: n * _ROW].reshape(n, _ROW)
+        data = data[: n * POSE_ROW].reshape(n, POSE_ROW)
         rot = data[:, : NUM_JOINTS * 9].reshape(n, NUM_JOINTS, 3, 3)
         self.motion = Motion(rot, data[:, NUM_JOINTS * 9:], self.rate_hz, meta={"source": "mdot perform"})
         save_npz(self.npz_path, self.motion)
@@ -187,17 +188,18 @@ def open_sim_sink(*, profile: str = "op3", gui: bool = False, video_path: str | 
 
 
 def open_sim_process(*, profile: str = "op3", gui: bool = False, video_path: str | Path | None = None,
-                     rate_hz: float = 50.0):
-    """The simulator of :func:`open_sim_sink` built and driven in its own process, newest pose first.
+                     rate_hz: float = 50.0, clocked: bool = False):
+    """The simulator of :func:`open_sim_sink` built and driven in its own process.
 
-    Returns a :class:`mdot_live.process_sink.ProcessSink` (``sent``, ``skipped``); the simulator's
-    errors surface in this process as :class:`MdotError` naming it.
+    Returns a :class:`mdot_live.process_sink.ProcessSink` (``sent``, ``skipped``): newest pose
+    first, or with ``clocked`` on the process's own clock (the control loop queues the poses
+    ahead); the simulator's errors surface in this process as :class:`MdotError` naming it.
     """
     from mdot_live.process_sink import ProcessSink
 
     return ProcessSink(open_sim_sink, {"profile": str(profile), "gui": bool(gui),
                                        "video_path": None if video_path is None else str(video_path),
-                                       "rate_hz": float(rate_hz)}, name="simulator")
+                                       "rate_hz": float(rate_hz)}, name="simulator", clocked=clocked)
 
 
 def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0):
@@ -207,6 +209,17 @@ def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: f
     except ImportError as exc:
         raise MdotError(f"the robot output is not available ({exc})") from exc
     return RobotSink(profile=profile, port=port, control_rate_hz=rate_hz)
+
+
+def open_robot_process(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0):
+    """The robot of :func:`open_robot_sink` in its own process on its own clock (a clocked
+    :class:`mdot_live.process_sink.ProcessSink`): the control loop queues each pose ahead and the
+    process writes it to the bus at its time; a child whose live process vanished eases the robot
+    to rest and turns the torque off."""
+    from mdot_live.process_sink import ProcessSink
+
+    return ProcessSink(open_robot_sink, {"profile": str(profile), "port": None if port is None else str(port),
+                                         "rate_hz": float(rate_hz)}, name="robot", clocked=True)
 
 
 class BackgroundSink:

@@ -9,11 +9,13 @@
 
 Threads: the audio device (or the paced file's producer) only posts blocks; the calling thread
 runs features, tracker and model (torch on one intra-op thread); the control loop has its own
-thread (in real time the interpreter's switch interval is lowered and the objects alive at the
-start are frozen out of garbage collection, so neither a long bytecode run nor a full collection
-keeps the GIL from it for long). With a ``fast`` source there is no thread at all: after each
-block the control loop emits the ticks up to the audio heard so far, so a file-driven run is
-deterministic.
+thread and computes each pose ``queue_lead_s`` before it is due; the simulator and the robot
+(clocked process sinks) send it at its time from their own processes, so a stall of the live
+process shorter than the lead costs no tick (in real time the interpreter's switch interval is
+also lowered and the objects alive at the start are frozen out of garbage collection). With a
+``fast`` source there is no thread at all: after each block the control loop emits the ticks up
+to the audio heard so far plus the same lead, so a file-driven run is deterministic and dances
+as a real-time one.
 
 Causality: the music slice for beat ``i`` covers ``[b_{i-1}, b_i)`` from the frames heard when the
 tracker announces ``b_i`` (a little before it: the part not yet heard holds the last frame, as
@@ -61,7 +63,12 @@ class PerformanceConfig:
     history_s : float
         Feature frames kept for the beat slices.
     realtime_priority : int or None
-        ``SCHED_FIFO`` priority of the control thread in real time (None: an ordinary thread).
+        ``SCHED_FIFO`` priority of the control thread (and of the clocked sinks' processes) in real
+        time (None: ordinary).
+    queue_lead_s : float
+        How far ahead of the audio heard the control loop computes poses (real time: before they
+        are due; a clocked sink sends each at its time, so a stall of the live process shorter
+        than this costs no tick). The same in fast mode, so both dance alike.
     """
 
     style: str = "auto"
@@ -71,6 +78,7 @@ class PerformanceConfig:
     lead_s: float = 0.12
     history_s: float = 8.0
     realtime_priority: int | None = None
+    queue_lead_s: float = 0.04
 
 
 @dataclass
@@ -99,7 +107,13 @@ class BeatRecord:
 
 @dataclass
 class PerformanceReport:
-    """What a performance did: its beats, the control loop's and the source's counters."""
+    """What a performance did: its beats, the control loop's and the source's counters.
+
+    ``underruns``, ``jitter_*``: where the poses leave, i.e. the clocked sinks' processes when
+    there are any (the worst one's underruns, their jitter pooled), else the control thread.
+    ``late_poses``: ticks the live process computed a whole period or more after they were due;
+    ``stall_max_ms``: its longest wake-up delay (a clocked sink hides one shorter than the lead).
+    """
 
     style: str | None
     style_note: str
@@ -114,6 +128,8 @@ class PerformanceReport:
     blocks: int
     interrupted: bool = False
     step_ms: list[float] = field(default_factory=list)
+    late_poses: int = 0
+    stall_max_ms: float = 0.0
 
     def latency_ms(self, beat_times_s: np.ndarray | None = None) -> np.ndarray:
         """Beat-to-first-pose latency per beat, ms: ``pose_s`` minus the beat's time.
@@ -210,7 +226,8 @@ class Performance:
         self.scheduler = Scheduler(beat_lock=self.config.beat_lock, idle_root_translation=start_trans,
                                    idle_rotations=start_rot)
         self.control = ControlLoop(self.scheduler, self.sinks, rate_hz=self.config.control_rate_hz,
-                                   realtime_priority=self.config.realtime_priority)
+                                   realtime_priority=self.config.realtime_priority,
+                                   lead_s=self.config.queue_lead_s)
         self.beats: list[BeatRecord] = []
         self.step_ms: list[float] = []
         self.style: str | None = None
@@ -280,7 +297,7 @@ class Performance:
             beat, self._state = self.generator.step(self._state, music, ev.interval_s)
             step_ms = (time.perf_counter() - s0) * 1e3
             self.step_ms.append(step_ms)
-            now = self._now_s(block_end_s)
+            now = self._now_s(block_end_s) + self.control.lead_s  # where playback stands
             j = self.scheduler.push(beat_time_s=ev.time_s, interval_s=ev.interval_s, rotations=beat.rotations,
                                     root_translation=beat.root_translation, now_s=now)
             phase = self.scheduler.beat_phase(j)
@@ -352,7 +369,7 @@ class Performance:
                     end_s = samples / self.source.sr
                     self._process(block, end_s, features, history)
                     if not realtime:
-                        self.control.run_until(min(end_s, self.source.duration_s or end_s))
+                        self.control.run_until(min(end_s + self.control.lead_s, self.source.duration_s or end_s))
                     self._show_status(end_s)
                 if realtime and self.source.duration_s is not None and not self.source._stop.is_set():
                     left = self.source.start_wall_s + self.source.duration_s - time.perf_counter()
@@ -376,12 +393,18 @@ class Performance:
         for b in self.beats:
             b.pose_s = self.control.marker_times.get(b.index)
         st = self.control.stats
+        underruns, jitter = st.underruns, np.fromiter(st.jitter_s, dtype=np.float64)
+        clocked = self.control.clocked_sinks
+        if clocked and self.control.stats.ticks:
+            underruns = max(s.underruns for s in clocked)
+            jitter = np.concatenate([s.jitter_s for s in clocked])
+        p50, p99 = (float(np.percentile(jitter, q) * 1e3) if jitter.size else float("nan") for q in (50, 99))
         return PerformanceReport(
             style=self.style, style_note=self.style_note, duration_s=duration_s, beats=list(self.beats),
-            ticks=st.ticks, underruns=st.underruns, jitter_p50_ms=st.jitter_percentile_ms(50),
-            jitter_p99_ms=st.jitter_percentile_ms(99), dropped_blocks=self.source.stats.dropped_blocks,
-            overflows=self.source.stats.overflows, blocks=self.source.stats.blocks, interrupted=interrupted,
-            step_ms=list(self.step_ms))
+            ticks=st.ticks, underruns=underruns, jitter_p50_ms=p50, jitter_p99_ms=p99,
+            dropped_blocks=self.source.stats.dropped_blocks, overflows=self.source.stats.overflows,
+            blocks=self.source.stats.blocks, interrupted=interrupted, step_ms=list(self.step_ms),
+            late_poses=st.underruns, stall_max_ms=max(st.jitter_s, default=0.0) * 1e3)
 
     def _show_status(self, time_s: float) -> None:
         if self.status is None:
@@ -397,4 +420,8 @@ class Performance:
         self.status.show(StatusLine.format(
             time_s=time_s, tempo_bpm=self.tracker.tempo_bpm, beats=len(self.beats), latency_ms=lat,
             dropped_blocks=self.source.stats.dropped_blocks + self.source.stats.overflows,
-            underruns=self.control.stats.underruns, style=self.style))
+            underruns=self._underruns_now(), style=self.style))
+
+    def _underruns_now(self) -> int:
+        clocked = self.control.clocked_sinks
+        return max(s.underruns for s in clocked) if clocked else self.control.stats.underruns

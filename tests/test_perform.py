@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 
 import numpy as np
@@ -122,7 +123,8 @@ def test_perform_with_the_shipped_checkpoint_drives_the_simulator(song, tmp_path
 
 
 def test_perform_in_real_time_drives_the_simulator_in_its_own_process(fake_generator, tmp_path, capsys, monkeypatch):
-    """Paced demo music: the simulator runs in a child process and takes (nearly) every pose."""
+    """Paced demo music: the simulator runs in a child process on its own clock and takes (nearly)
+    every pose."""
     from mdot_live import process_sink
 
     made = []
@@ -139,6 +141,46 @@ def test_perform_in_real_time_drives_the_simulator_in_its_own_process(fake_gener
                  "--tracker", "onset"]) == 0
     assert "-> sim;" in capsys.readouterr().out
     (sim,) = made
-    assert sim.name == "simulator" and sim.pid is not None and sim.sent > 50
+    assert sim.name == "simulator" and sim.clocked and sim.pid is not None and sim.sent > 50
     assert sim.sent + sim.skipped >= 95  # 2 s at 50 Hz, the ticks before the loop started aside
+    assert sim.sent + sim.skipped + sim.underruns == sim.due  # every tick due is accounted for once
     assert abs(load_npz(rec).num_frames / 50.0 - 2.0) <= 0.1
+
+
+def test_perform_in_real_time_drives_the_robot_from_its_own_process(fake_generator, tmp_path, capsys, monkeypatch):
+    """``--output robot`` over a virtual Dynamixel bus (``mdot sim-bus`` on a pty, its own process):
+    the robot sink runs in a child process on its own clock, opened, fed every tick and closed."""
+    import subprocess
+
+    from mdot_live import process_sink
+
+    made = []
+    real = process_sink.ProcessSink.__init__
+
+    def spy(self, *a, **k):
+        real(self, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(process_sink.ProcessSink, "__init__", spy)
+    monkeypatch.setitem(sys.modules, "sounddevice", None)
+    bus = subprocess.Popen([sys.executable, "-m", "mdot_live.cli", "sim-bus", "--profile", "op3", "--seconds", "60"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        port = bus.stdout.readline().strip()
+        assert port.startswith("/dev/")
+        assert main(["perform", "--duration-s", "2", "--output", "robot", "--port", port, "--no-record", "--quiet",
+                     "--tracker", "onset"]) == 0
+    finally:
+        bus.terminate()
+        bus.wait(timeout=10)
+    assert "-> robot;" in capsys.readouterr().out
+    (robot,) = made
+    assert robot.name == "robot" and robot.clocked and robot.sent > 50
+    assert robot.sent + robot.skipped + robot.underruns == robot.due >= 95
+
+
+def test_perform_names_the_robot_process_when_its_port_fails(fake_generator, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "sounddevice", None)
+    assert main(["perform", "--duration-s", "1", "--output", "robot", "--port", "/dev/nonexistent-mdot",
+                 "--no-record", "--quiet", "--tracker", "onset"]) != 0
+    assert re.search(r"robot process \(pid \d+\): cannot open /dev/nonexistent-mdot", capsys.readouterr().err)

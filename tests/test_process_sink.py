@@ -118,3 +118,80 @@ def test_the_simulator_runs_in_its_own_process_and_records_its_video(tmp_path):
             time.sleep(0.02)
     assert sink.sent > 0 and sink.sent + sink.skipped == 25
     assert video.is_file() and video.stat().st_size > 1000
+
+
+class ClockLogSink(LogSink):
+    """Logs the wall time (``time.perf_counter``, shared by all processes) of every send."""
+
+    def send(self, rotations, root_translation, time_s):
+        self._write(event="send", time_s=time_s, wall_s=time.perf_counter())
+
+
+def test_a_clocked_sink_sends_each_queued_pose_at_its_time_never_early(tmp_path):
+    log, period = str(tmp_path / "log"), 0.02
+    sink = ProcessSink(ClockLogSink, {"log": log}, name="clocked sink", clocked=True, ring_slots=16)
+    with sink:
+        start = time.perf_counter() + 0.05
+        sink.start_clock(start, period)
+        for k in range(10):  # queued far ahead of their time (the whole lead at once)
+            sink.send(ROT, TRANS, k * period)
+    sends = [r for r in read_log(log) if r["event"] == "send"]
+    assert [round(r["time_s"] / period) for r in sends] == list(range(10))  # in order, each once
+    assert all(r["wall_s"] >= start + k * period for k, r in enumerate(sends))  # never before its time
+    assert sink.due == 10 and sink.sent + sink.skipped + sink.late_ticks == 10 and sink.dry_ticks == 0
+    assert sink.jitter_s.shape == (sink.sent,) and (sink.jitter_s >= 0).all()
+
+
+def test_a_clocked_sink_counts_ticks_not_queued_in_time_as_dry(tmp_path):
+    log, period = str(tmp_path / "log"), 0.02
+    sink = ProcessSink(ClockLogSink, {"log": log}, name="clocked sink", clocked=True, ring_slots=16)
+    with sink:
+        start = time.perf_counter() + 0.05
+        sink.start_clock(start, period)
+        for k in range(5):
+            sink.send(ROT, TRANS, k * period)
+        time.sleep(max(0.0, start + 10.5 * period - time.perf_counter()))  # ticks 5..10 pass unqueued
+        for k in range(11, 15):
+            sink.send(ROT, TRANS, k * period)
+    ticks = [round(r["time_s"] / period) for r in read_log(log) if r["event"] == "send"]
+    assert set(ticks) <= set(range(5)) | set(range(11, 15)) and ticks == sorted(ticks)
+    assert sink.due == 15 and sink.sent + sink.skipped + sink.late_ticks + sink.dry_ticks == 15
+    assert sink.dry_ticks + sink.late_ticks >= 6 and sink.underruns == sink.dry_ticks + sink.late_ticks
+
+
+def test_a_clocked_sink_needs_its_clock_first(tmp_path):
+    with ProcessSink(ClockLogSink, {"log": str(tmp_path / "log")}, name="clocked sink", clocked=True) as sink:
+        with pytest.raises(RuntimeError, match="start_clock"):
+            sink.send(ROT, TRANS, 0.0)
+    with ProcessSink(ClockLogSink, {"log": str(tmp_path / "log2")}, name="plain sink") as plain:
+        with pytest.raises(RuntimeError, match="not clocked"):
+            plain.start_clock(time.perf_counter(), 0.02)
+
+
+def test_a_live_process_stall_shorter_than_the_lead_costs_no_tick(tmp_path):
+    """The control thread stalls 120 ms once (more than one 50 ms period late for the next tick);
+    the poses queued 150 ms ahead still leave the clocked sink's process on time, while the thread's
+    own record shows the stall."""
+    from mdot_live.control_loop import ControlLoop
+    from mdot_live.scheduler import Scheduler
+
+    class StallingScheduler(Scheduler):
+        calls = 0
+
+        def pose_at(self, time_s):
+            StallingScheduler.calls += 1
+            if StallingScheduler.calls == 8:
+                time.sleep(0.12)
+            return super().pose_at(time_s)
+
+    log = str(tmp_path / "log")
+    sink = ProcessSink(ClockLogSink, {"log": log}, name="clocked sink", clocked=True)
+    with sink:
+        loop = ControlLoop(StallingScheduler(), [sink], rate_hz=20.0, lead_s=0.15)
+        loop.start(time.perf_counter())
+        time.sleep(1.0)
+        loop.stop()
+    assert loop.error is None and max(loop.stats.stalls_s) >= 0.05 and loop.stats.underruns == 0
+    assert sink.dry_ticks == 0 and sink.sent >= 15
+    sends = [r for r in read_log(log) if r["event"] == "send"]
+    assert all(r["wall_s"] >= loop.start_wall_s + r["time_s"] - 1e-6 for r in sends)

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from mdot_live.control_loop import MAX_RATE_HZ
     from mdot_live.errors import ConfigError
     from mdot_live.generator import Generator
-    from mdot_live.sinks import (BackgroundSink, Recorder, StatusLine, open_robot_sink, open_sim_process,
+    from mdot_live.sinks import (Recorder, StatusLine, open_robot_process, open_robot_sink, open_sim_process,
                                  open_sim_sink, render_recording)
     from mdot_live.stream import Performance, PerformanceConfig
 
@@ -109,16 +109,16 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_record:
         recorder = Recorder(args.record, rate_hz=args.rate, bvh_path=args.record.with_suffix(".bvh"))
         sinks.append(recorder)
-    # In real time the simulator runs in its own process and the robot on its own thread, each with
-    # the newest pose (the control loop keeps its rate); with --fast every pose reaches them, in
-    # order, in this process, for a deterministic result.
+    # In real time the simulator and the robot each run in their own process on their own clock: the
+    # control loop queues every pose ahead and the process sends it at its time; with --fast every
+    # pose reaches them, in order, in this process, for a deterministic result.
     for name in dict.fromkeys(outputs):  # each output once, in the order given
         if name == "sim":
             sinks.append(open_sim_sink(profile=args.profile, gui=args.gui, rate_hz=args.rate) if args.fast
-                         else open_sim_process(profile=args.profile, gui=args.gui, rate_hz=args.rate))
+                         else open_sim_process(profile=args.profile, gui=args.gui, rate_hz=args.rate, clocked=True))
         elif name == "robot":
-            robot = open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate)
-            sinks.append(robot if args.fast else BackgroundSink(robot, name="mdot-robot"))
+            sinks.append(open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate) if args.fast
+                         else open_robot_process(profile=args.profile, port=args.port, rate_hz=args.rate))
     if args.realtime_priority is not None and not 1 <= args.realtime_priority <= 99:
         raise ConfigError(f"--realtime-priority must be 1..99, got {args.realtime_priority}")
     config = PerformanceConfig(style=args.style, seed=args.seed, control_rate_hz=args.rate,
