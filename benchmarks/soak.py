@@ -115,7 +115,7 @@ def main() -> None:
     t = np.array([s[0] for s in samples])
     own = np.array([s[1] for s in samples])
     kids = np.array([s[2] for s in samples])
-    where = "the simulator's process (clocked)" if args.sim else "the control thread"
+    where = "the simulator's clock process" if args.sim else "the control thread"
     print(f"dropped audio blocks {report.dropped_blocks} of {report.blocks + report.dropped_blocks}; "
           f"underruns {report.underruns} in {report.ticks} ticks, where the poses leave ({where}); "
           f"jitter p50 {report.jitter_p50_ms:.3f} ms p99 {report.jitter_p99_ms:.3f} ms; "
@@ -141,11 +141,9 @@ def main() -> None:
     print(f"beats danced {len(report.beats)}; recording {out / 'soak.npz'}")
     if args.sim:
         bg = sinks[1]
-        print(f"simulator (own process, own clock): {bg.due} ticks due, {bg.sent} poses simulated, "
-              f"{bg.skipped} skipped "
-              f"(a send ran past the next deadline), {bg.late_ticks} late wake-ups, {bg.dry_ticks} dry (no pose queued "
-              f"in time)")
-
+        print(f"simulator clock (own process): {bg.due} ticks due, {bg.late_ticks} late wake-ups, {bg.dry_ticks} dry "
+              f"(no pose queued in time); simulator (own process): {bg.sent} poses simulated, {bg.skipped} skipped "
+              f"(it was busy)")
 
 if __name__ == "__main__":
     main()

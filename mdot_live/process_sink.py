@@ -2,27 +2,37 @@
 
 :class:`ProcessSink` builds a sink in a child process (``multiprocessing``, spawn context) from a
 picklable factory and drives it there with the newest pose, like :class:`mdot_live.sinks.BackgroundSink`
-does on a thread. The parent writes each pose into one shared-memory slot and rings a semaphore; it
+does on a thread. The writer puts each pose into one shared-memory slot and rings a semaphore; it
 never waits for the child (no lock is shared: the slot is a sequence lock, whose counter is odd
 while a pose is being written, and the child copies again when it changed under it). The child
 copies out whatever pose is newest when it is free; a pose overwritten before the child took it is
 counted as skipped. (``multiprocessing.Condition.notify`` waits until the woken process runs, which
 made the real-time control thread wait for the simulator's process: underruns.)
 
-Why a process and not a thread: pybullet's physics (several milliseconds per pose) then holds no
-lock the control thread needs (the GIL), and its allocations no longer fragment the live process's
-malloc arenas (a 10-minute soak grew 48-67 MiB with the simulator on a thread).
+Clocked (``clocked=True``): the writer of that slot is a second, light child, the *clock process*.
+The live process queues each tick's pose ahead of its time in a shared ring; the clock process
+sleeps until each tick is due (``start_wall_s + k * period`` on ``time.perf_counter``, the same
+clock in every process) and hands the pose over then. A stall of the live process (its GIL held by
+a thread the machine pre-empted) then costs nothing unless it outlasts the lead, and the clock
+does no work that delays its own wake-ups (the simulator's physics, several milliseconds per pose,
+runs in the sink's process; when it ran in the clock's, the busy process woke up to 20 ms late).
+
+Why a process and not a thread: pybullet's physics then holds no lock the control thread needs
+(the GIL), and its allocations no longer fragment the live process's malloc arenas (a 10-minute
+soak grew 48-67 MiB with the simulator on a thread).
 
 Failure and shutdown:
 
-- an exception in the child (while opening, sending or closing) is sent to the parent and raised by
+- an exception in a child (while opening, sending or closing) is sent to the parent and raised by
   the next :meth:`ProcessSink.send` or by :meth:`ProcessSink.close` as the same
   :class:`~mdot_live.errors.MdotError` subclass (others as ``MdotError``), the message naming the
   sink (``"simulator process (pid N): ..."``) with the child's traceback as a note;
 - a child that dies without a word (a crash, a kill) is an ``MdotError`` with its exit code;
-- the child ignores SIGINT, so Ctrl-C reaches only the parent, whose clean-up calls :meth:`close`:
-  the child takes the last pose, closes its sink (the simulated robot eases to rest, a video file is
-  finished) and exits, and the parent joins it. A child whose parent vanished closes itself.
+- the children ignore SIGINT, so Ctrl-C reaches only the parent, whose clean-up calls
+  :meth:`close`: the clock process hands over every pose still queued, on time, and exits; the
+  sink's process takes the last pose, closes its sink (the simulated robot eases to rest, a video
+  file is finished) and exits, and the parent joins them. A child whose parent vanished closes
+  itself.
 """
 
 from __future__ import annotations
@@ -47,6 +57,14 @@ __all__ = ["ProcessSink"]
 
 _ROT = NUM_JOINTS * 9
 
+# Shared counters (int64). The sink's: the slot's sequence (2 per pose, odd while written),
+# closing, poses sent by the sink, poses skipped (overwritten before the sink's process took them).
+# The clock's: closing, poses handed over, ticks skipped because a hand-over ran past the next
+# deadline, the clock is set, the first and the last tick queued (-1: none), ticks due, ticks the
+# clock woke a whole period or more late for, ticks whose pose was not queued by their deadline.
+_SEQ, _CLOSING, _SENT, _SKIPPED, _CLOCK, _FIRST, _LAST, _DUE, _LATE, _DRY = range(10)
+_JITTER_CAPACITY = 60_000
+
 
 def _error_message(exc: BaseException) -> tuple:
     cls = type(exc)
@@ -54,13 +72,22 @@ def _error_message(exc: BaseException) -> tuple:
             "".join(traceback.format_exception(cls, exc, exc.__traceback__)))
 
 
-# Shared counters (int64): the slot's sequence (2 per pose, odd while written), closing, poses
-# sent by the child's sink, poses skipped (overwritten before the child took them, or, clocked,
-# ticks a send that ran past the next deadline had no time for); clocked only: the clock is set,
-# the first and the last tick queued (-1: none), ticks due, ticks the child woke a whole period
-# late for, ticks whose pose was not queued by their deadline.
-_SEQ, _CLOSING, _SENT, _SKIPPED, _CLOCK, _FIRST, _LAST, _DUE, _LATE, _DRY = range(10)
-_JITTER_CAPACITY = 60_000
+class _SlotWriter:
+    """The writing side of the newest-pose slot (the live process's, or the clock process's)."""
+
+    def __init__(self, row, time_s, state, bell) -> None:
+        self.slot = np.frombuffer(row, dtype=np.float32)
+        self.time_s, self.state, self.bell = time_s, state, bell
+        self.seq = int(state[_SEQ])
+
+    def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
+        self.state[_SEQ] = self.seq + 1  # odd: being written
+        self.slot[:_ROT] = np.asarray(rotations, dtype=np.float32).reshape(-1)
+        self.slot[_ROT:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
+        self.time_s.value = float(time_s)
+        self.seq += 2
+        self.state[_SEQ] = self.seq
+        self.bell.release()
 
 
 def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]:
@@ -74,13 +101,19 @@ def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]
         time.sleep(0.0001)
 
 
-def _child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn, ring=None) -> None:
-    """The child process: build and open the sink, then feed it until told to close.
+def _wait_for_bell(bell, parent_pid: int) -> bool:
+    """Sleep until rung (at most 0.5 s); False when the parent is gone."""
+    bell.acquire(timeout=0.5)
+    while bell.acquire(block=False):  # one wake-up for however many rings
+        pass
+    return os.getppid() == parent_pid
 
-    ``ring`` (clocked sinks): ``(poses, tags, times, clock)``, see :func:`_run_clocked`.
-    """
+
+def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn) -> None:
+    """The sink's process: build and open the sink, send the newest pose until told to close."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it closes us
     parent_pid = os.getppid()
+    slot = np.frombuffer(row, dtype=np.float32)
     try:
         sink = factory(**kwargs)
         sink.open()
@@ -88,14 +121,20 @@ def _child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn, ring
         conn.send(_error_message(exc))
         return
     conn.send(("ready", os.getpid()))
-    message: tuple = ("closed", [])
-    jitter: deque = deque(maxlen=_JITTER_CAPACITY)
+    message: tuple = ("closed",)
+    taken = 0  # sequence of the last pose sent (0: none yet)
     try:
-        if ring is None:
-            _run_newest(sink, np.frombuffer(row, dtype=np.float32), time_s, state, bell, parent_pid)
-        else:
-            _run_clocked(sink, ring, state, bell, parent_pid, jitter)
-        message = ("closed", list(jitter))
+        while True:
+            closing = bool(state[_CLOSING])  # read before the slot: a pose written before close is sent
+            if int(state[_SEQ]) == taken:
+                if closing or not _wait_for_bell(bell, parent_pid):
+                    break
+                continue
+            seq, pose, t = _read_slot(slot, time_s, state)
+            state[_SKIPPED] += (seq - taken) // 2 - 1
+            taken = seq
+            sink.send(pose[:_ROT].reshape(NUM_JOINTS, 3, 3), pose[_ROT:], t)
+            state[_SENT] += 1
     except BaseException as exc:
         message = _error_message(exc)
     finally:
@@ -107,40 +146,29 @@ def _child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn, ring
     conn.send(message)
 
 
-def _wait_for_bell(bell, parent_pid: int) -> bool:
-    """Sleep until the parent rings (at most 0.5 s); False when the parent is gone."""
-    bell.acquire(timeout=0.5)
-    while bell.acquire(block=False):  # one wake-up for however many rings
-        pass
-    return os.getppid() == parent_pid
+def _clock_child(ring, cstate, cbell, slot_args, conn) -> None:
+    """The clock process: hand each queued pose to the sink's slot when it is due."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    jitter: deque = deque(maxlen=_JITTER_CAPACITY)
+    conn.send(("ready", os.getpid()))
+    try:
+        _run_clock(_SlotWriter(*slot_args), ring, cstate, cbell, os.getppid(), jitter)
+        message: tuple = ("closed", list(jitter))
+    except BaseException as exc:
+        message = _error_message(exc)
+    conn.send(message)
 
 
-def _run_newest(sink, slot: np.ndarray, time_s, state, bell, parent_pid: int) -> None:
-    """Send the newest pose whenever there is a new one, until closing (or the parent is gone)."""
-    taken = 0  # sequence of the last pose sent (0: none yet)
-    while True:
-        closing = bool(state[_CLOSING])  # read before the slot: a pose written before close is sent
-        if int(state[_SEQ]) == taken:
-            if closing or not _wait_for_bell(bell, parent_pid):
-                return
-            continue
-        seq, pose, t = _read_slot(slot, time_s, state)
-        state[_SKIPPED] += (seq - taken) // 2 - 1
-        taken = seq
-        sink.send(pose[:_ROT].reshape(NUM_JOINTS, 3, 3), pose[_ROT:], t)
-        state[_SENT] += 1
-
-
-def _run_clocked(sink, ring, state, bell, parent_pid: int, jitter: deque) -> None:
-    """Send tick ``k``'s queued pose at ``start + k * period`` (``time.perf_counter``) from the first
-    tick queued until closing and nothing is left.
+def _run_clock(writer: _SlotWriter, ring, state, bell, parent_pid: int, jitter: deque) -> None:
+    """Hand tick ``k``'s queued pose over at ``start + k * period`` from the first tick queued
+    until closing and nothing is left.
 
     ``ring = (poses, tags, times, clock)``: slot ``k % n`` holds tick ``k``'s pose when its tag is
     ``k`` (the parent writes the tag last, after -1 while it writes); ``clock`` is ``(start_wall_s,
-    period_s, realtime priority or 0)``. Counted per tick: due; late (the child woke a whole period
-    or more after the deadline: skipped, not bunched); dry (no pose queued for it by then); skipped
-    (the sink's previous send ran past this deadline). ``jitter`` gets each send's delay after
-    its deadline.
+    period_s, realtime priority or 0)``. Counted per tick: due; late (woke a whole period or more
+    after the deadline: skipped, not bunched); dry (no pose queued for it by then); skipped (the
+    previous hand-over ran past this deadline). ``jitter`` gets each hand-over's delay after its
+    deadline.
     """
     poses, tags, times, clock = ring
     poses = np.frombuffer(poses, dtype=np.float32).reshape(len(tags), POSE_ROW)
@@ -187,7 +215,7 @@ def _run_clocked(sink, ring, state, bell, parent_pid: int, jitter: deque) -> Non
         if int(tags[slot]) == k:
             pose, t = poses[slot].copy(), float(times[slot])
             if int(tags[slot]) == k:  # not overwritten while copied
-                sink.send(pose[:_ROT].reshape(NUM_JOINTS, 3, 3), pose[_ROT:], t)
+                writer.send(pose[:_ROT], pose[_ROT:], t)
                 state[_SENT] += 1
                 jitter.append(max(late, 0.0))
                 k += 1
@@ -196,8 +224,46 @@ def _run_clocked(sink, ring, state, bell, parent_pid: int, jitter: deque) -> Non
         k += 1
 
 
+class _Child:
+    """One child process and the pipe it reports on."""
+
+    def __init__(self, ctx, target, args, label: str, name: str) -> None:
+        self.conn, child_conn = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=target, name=f"mdot-{name}", daemon=True, args=(*args, child_conn))
+        self.proc.start()
+        child_conn.close()
+        self.pid = self.proc.pid
+        self.label = f"{label} (pid {self.pid})"
+
+    def message(self) -> tuple | None:
+        """Its message, if one is waiting (None when there is none or the pipe closed)."""
+        try:
+            return self.conn.recv() if self.conn.poll() else None
+        except (EOFError, OSError):
+            return None
+
+    def died(self) -> MdotError:
+        return MdotError(f"{self.label} died (exit code {self.proc.exitcode}) without reporting an error")
+
+    def wait(self, timeout_s: float) -> tuple | None:
+        """Its next message, waiting up to ``timeout_s`` (None if none came, e.g. it died)."""
+        ready = wait_any([self.conn, self.proc.sentinel], timeout=timeout_s)
+        return self.message() if ready else None
+
+    def kill(self) -> None:
+        self.proc.terminate()
+        self.proc.join(5.0)
+        if self.proc.exitcode is None:
+            self.proc.kill()
+            self.proc.join(5.0)
+
+    def end(self) -> None:
+        self.proc.join(5.0)
+        self.conn.close()
+
+
 class ProcessSink:
-    """A pose sink built and driven in a child process: with the newest pose, or on its own clock.
+    """A pose sink built and driven in a child process: with the newest pose, or on a clock.
 
     Parameters
     ----------
@@ -213,48 +279,55 @@ class ProcessSink:
         How long the child may take to open (imports, loading the robot) and to close (easing to
         rest, finishing a video) before it is an error.
     clocked : bool
-        Emit on the child's own clock instead of the newest pose at once: the parent queues each
-        pose ahead of its time (``send(..., time_s)`` with ``time_s = k * period``, after
-        :meth:`start_clock`) and the child sends tick ``k`` at ``start_wall_s + k * period``. The
-        live process's stalls then matter only when they outlast the lead: the control loop's
-        timing no longer depends on the live process getting its GIL back in time.
+        Hand each pose over at its time from a clock process of its own instead of at once: the
+        parent queues each pose ahead (``send(..., time_s)`` with ``time_s = k * period``, after
+        :meth:`start_clock`) and tick ``k`` reaches the sink's process at ``start_wall_s + k *
+        period``.
     ring_slots : int
         Ticks the clocked queue holds (the lead must be well under this).
 
     Attributes
     ----------
     sent, skipped : int
-        Poses the child's sink received; poses it had no time for (newest mode: overwritten by a
-        newer one before the child was free; clocked: ticks a send that ran past the next deadline
-        took).
+        Poses the child's sink received; poses it had no time for (overwritten by a newer one
+        before the sink's process was free, or, clocked, ticks the clock skipped because a
+        hand-over ran past the next deadline).
     due, late_ticks, dry_ticks, underruns : int
-        Clocked only: ticks due since the first pose queued; ticks the child woke a whole period or
+        Clocked only: ticks due since the first pose queued; ticks the clock woke a whole period or
         more late for (skipped); ticks whose pose was not queued by their deadline; the two together.
     jitter_s : np.ndarray
-        Clocked only, after :meth:`close`: each sent pose's delay after its deadline, seconds.
-    pid : int or None
-        The child's process id while it runs.
+        Clocked only, after :meth:`close`: each hand-over's delay after its deadline, seconds.
+    pid, clock_pid : int or None
+        The sink's and the clock's process ids while they run.
     """
-
-    clocked: bool
 
     def __init__(self, factory: Callable, kwargs: dict | None = None, *, name: str = "sink",
                  open_timeout_s: float = 120.0, close_timeout_s: float = 60.0, clocked: bool = False,
                  ring_slots: int = 64) -> None:
         if ring_slots < 4:
             raise ValueError(f"ring_slots must be at least 4, got {ring_slots}")
-        self.clocked = bool(clocked)
-        self.ring_slots = int(ring_slots)
-        self.jitter_s = np.zeros(0)
         self.factory = factory
         self.kwargs = dict(kwargs or {})
         self.name = name
         self.open_timeout_s = float(open_timeout_s)
         self.close_timeout_s = float(close_timeout_s)
+        self.clocked = bool(clocked)
+        self.ring_slots = int(ring_slots)
+        self.jitter_s = np.zeros(0)
         self.pid: int | None = None
-        self._proc = None
-        self._conn = None
-        self._final: list[int] | None = None  # the shared counters once the child is gone
+        self.clock_pid: int | None = None
+        self._sink: _Child | None = None
+        self._clock: _Child | None = None
+        self._final: tuple[list[int], list[int]] | None = None  # the shared counters once the children are gone
+
+    # ------------------------------------------------------------------ counters
+
+    def _count(self, which: int, clock: bool = False) -> int:
+        if self._final is not None:
+            return self._final[1 if clock else 0][which]
+        if self._sink is None:
+            return 0
+        return int((self._cstate if clock else self._state)[which])
 
     @property
     def sent(self) -> int:
@@ -263,35 +336,32 @@ class ProcessSink:
 
     @property
     def skipped(self) -> int:
-        """Poses the child had no time for (see the class's attributes)."""
-        return self._count(_SKIPPED)
+        """Poses the sink had no time for (see the class's attributes)."""
+        return self._count(_SKIPPED) + (self._count(_SKIPPED, clock=True) if self.clocked else 0)
 
     @property
     def due(self) -> int:
-        return self._count(_DUE)
+        return self._count(_DUE, clock=True) if self.clocked else 0
 
     @property
     def late_ticks(self) -> int:
-        return self._count(_LATE)
+        return self._count(_LATE, clock=True) if self.clocked else 0
 
     @property
     def dry_ticks(self) -> int:
-        return self._count(_DRY)
+        return self._count(_DRY, clock=True) if self.clocked else 0
 
     @property
     def underruns(self) -> int:
-        """Clocked: ticks whose pose did not leave within a period of its deadline (late or dry)."""
+        """Clocked: ticks whose pose was not handed over within a period of its deadline (late or dry)."""
         return self.late_ticks + self.dry_ticks
 
-    def _count(self, which: int) -> int:
-        if self._final is not None:
-            return self._final[which]
-        return int(self._state[which]) if self._proc is not None else 0
+    # ------------------------------------------------------------------ errors
 
     def _label(self) -> str:
-        return f"{self.name} process" + (f" (pid {self.pid})" if self.pid else "")
+        return self._sink.label if self._sink is not None else f"{self.name} process"
 
-    def _raise_from(self, message: tuple) -> None:
+    def _raise_from(self, message: tuple, label: str) -> None:
         _, module, qualname, text, tb = message
         cls = MdotError
         try:
@@ -301,168 +371,177 @@ class ProcessSink:
         except (ImportError, AttributeError):
             pass
         what = text if cls is not MdotError or qualname == "MdotError" else f"{qualname}: {text}"
-        err = cls(f"{self._label()}: {what}")
-        err.add_note(f"in the {self.name} process:\n{tb}")
+        err = cls(f"{label}: {what}")
+        err.add_note(f"in the {label}:\n{tb}")
         raise err
-
-    def _message(self) -> tuple | None:
-        """The child's message, if one is waiting (None when there is none or the pipe closed)."""
-        try:
-            return self._conn.recv() if self._conn.poll() else None
-        except (EOFError, OSError):
-            return None
-
-    def _died(self) -> MdotError:
-        return MdotError(f"{self._label()} died (exit code {self._proc.exitcode}) without reporting an error")
 
     def _check(self) -> None:
-        """Raise the child's error, or its death, if either happened."""
-        message = self._message()
-        if message is None and self._proc.exitcode is not None:
-            message = self._message()  # it may have reported, then exited, since the first look
-            if message is None:
-                err = self._died()
-                self._shutdown()
-                raise err
-        if message is not None:
-            self._shutdown()
-            if message[0] == "error":
-                self._raise_from(message)
-            raise MdotError(f"{self._label()} stopped unexpectedly ({message[0]})")
+        """Raise a child's error, or its death, if either happened."""
+        for child in (self._sink, self._clock):
+            if child is None:
+                continue
+            message = child.message()
+            if message is None and child.proc.exitcode is not None:
+                message = child.message()  # it may have reported, then exited, since the first look
+                if message is None:
+                    err = child.died()
+                    self._abort()
+                    raise err
+            if message is not None:
+                self._abort()
+                if message[0] == "error":
+                    self._raise_from(message, child.label)
+                raise MdotError(f"{child.label} stopped unexpectedly ({message[0]})")
+
+    # ------------------------------------------------------------------ life cycle
+
+    def _start(self, ctx, target, args, label: str, name: str) -> _Child:
+        """Start a child and wait for its "ready"; its error (or death) is raised here."""
+        child = _Child(ctx, target, args, label, name)
+        message = child.wait(self.open_timeout_s)
+        if message is not None and message[0] == "ready":
+            return child
+        if message is None and child.proc.exitcode is None:
+            child.kill()
+            child.end()
+            raise MdotError(f"{child.label} did not open within {self.open_timeout_s:g} s")
+        child.proc.join(1.0)
+        child.end()
+        if message is None:
+            raise child.died()
+        self._raise_from(message, child.label)
 
     def open(self) -> "ProcessSink":
-        """Start the child and wait until its sink is open; its error is raised here."""
-        if self._proc is not None:
+        """Start the child(ren) and wait until the sink is open; its error is raised here."""
+        if self._sink is not None:
             return self
         ctx = mp.get_context("spawn")
-        self._row = ctx.RawArray("f", POSE_ROW)
-        self._time = ctx.RawValue("d", 0.0)
+        row, time_s = ctx.RawArray("f", POSE_ROW), ctx.RawValue("d", 0.0)
         self._state = ctx.RawArray("q", _DRY + 1)
-        self._state[_FIRST] = self._state[_LAST] = -1
         self._bell = ctx.Semaphore(0)
-        self._slot = np.frombuffer(self._row, dtype=np.float32)
-        self._seq = 0
-        ring = None
-        if self.clocked:
-            n = self.ring_slots
-            ring = (ctx.RawArray("f", n * POSE_ROW), ctx.RawArray("q", n), ctx.RawArray("d", n), ctx.RawArray("d", 3))
-            self._ring_poses = np.frombuffer(ring[0], dtype=np.float32).reshape(n, POSE_ROW)
-            self._ring_tags = np.frombuffer(ring[1], dtype=np.int64)
-            self._ring_tags[:] = -1
-            self._ring_times = np.frombuffer(ring[2], dtype=np.float64)
-            self._clock = ring[3]
-            self._period_s: float | None = None
-        self._conn, child_conn = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_child, name=f"mdot-{self.name}", daemon=True,
-                                 args=(self.factory, self.kwargs, self._row, self._time, self._state, self._bell,
-                                       child_conn, ring))
-        self._proc.start()
-        child_conn.close()
-        self.pid = self._proc.pid
         self._final = None
-        if not wait_any([self._conn, self._proc.sentinel], timeout=self.open_timeout_s):
-            self._kill()
-            raise MdotError(f"{self._label()} did not open within {self.open_timeout_s:g} s")
-        message = self._message()
-        if message is not None:
-            if message[0] == "ready":
-                return self
-            self._shutdown()
-            self._raise_from(message)
-        self._proc.join(1.0)
-        err = self._died()
-        self._shutdown()
-        raise err
+        self._sink = self._start(ctx, _sink_child, (self.factory, self.kwargs, row, time_s, self._state, self._bell),
+                                 f"{self.name} process", self.name)
+        self.pid = self._sink.pid
+        if not self.clocked:
+            self._writer = _SlotWriter(row, time_s, self._state, self._bell)
+            return self
+        n = self.ring_slots
+        ring = (ctx.RawArray("f", n * POSE_ROW), ctx.RawArray("q", n), ctx.RawArray("d", n), ctx.RawArray("d", 3))
+        self._ring_poses = np.frombuffer(ring[0], dtype=np.float32).reshape(n, POSE_ROW)
+        self._ring_tags = np.frombuffer(ring[1], dtype=np.int64)
+        self._ring_tags[:] = -1
+        self._ring_times = np.frombuffer(ring[2], dtype=np.float64)
+        self._clock_values = ring[3]
+        self._period_s: float | None = None
+        self._cstate = ctx.RawArray("q", _DRY + 1)
+        self._cstate[_FIRST] = self._cstate[_LAST] = -1
+        self._cbell = ctx.Semaphore(0)
+        try:
+            self._clock = self._start(ctx, _clock_child, (ring, self._cstate, self._cbell,
+                                                          (row, time_s, self._state, self._bell)),
+                                      f"{self.name} clock process", f"{self.name}-clock")
+        except BaseException:
+            self._shutdown(kill=True)
+            raise
+        self.clock_pid = self._clock.pid
+        return self
 
     def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
-        """Hand the newest pose to the child (returns at once); raises the child's error, if any."""
-        if self._proc is None:
+        """Hand the newest pose to the child, or queue it for its time (clocked); returns at once
+        and raises a child's error, if any."""
+        if self._sink is None:
             self.open()
         self._check()
-        rotations = np.asarray(rotations, dtype=np.float32).reshape(-1)
-        root_translation = np.asarray(root_translation, dtype=np.float32).reshape(-1)
-        if self.clocked:
-            self._queue(rotations, root_translation, float(time_s))
-            return
-        self._state[_SEQ] = self._seq + 1  # odd: being written
-        self._slot[:_ROT] = rotations
-        self._slot[_ROT:] = root_translation
-        self._time.value = float(time_s)
-        self._seq += 2
-        self._state[_SEQ] = self._seq
-        self._bell.release()
-
-    def start_clock(self, start_wall_s: float, period_s: float, realtime_priority: int | None = None) -> None:
-        """Clocked: stream time 0 is ``start_wall_s`` on ``time.perf_counter``, one tick per
-        ``period_s``; the child runs under ``SCHED_FIFO`` at ``realtime_priority`` when given."""
         if not self.clocked:
-            raise RuntimeError(f"{self._label()} is not clocked")
-        if self._proc is None:
-            self.open()
-        self._clock[0], self._clock[1] = float(start_wall_s), float(period_s)
-        self._clock[2] = float(realtime_priority or 0)
-        self._period_s = float(period_s)
-        self._state[_CLOCK] = 1
-        self._bell.release()
-
-    def _queue(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
+            self._writer.send(rotations, root_translation, time_s)
+            return
         if self._period_s is None:
             raise RuntimeError(f"{self._label()}: start_clock() before queueing poses")
         tick = int(round(time_s / self._period_s))
-        if tick <= int(self._state[_LAST]):
+        if tick <= int(self._cstate[_LAST]):
             return  # a tick already queued
         slot = tick % self.ring_slots
         self._ring_tags[slot] = -1  # being written
-        self._ring_poses[slot, :_ROT] = rotations
-        self._ring_poses[slot, _ROT:] = root_translation
+        self._ring_poses[slot, :_ROT] = np.asarray(rotations, dtype=np.float32).reshape(-1)
+        self._ring_poses[slot, _ROT:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
         self._ring_times[slot] = time_s
         self._ring_tags[slot] = tick
-        self._state[_LAST] = tick
-        if self._state[_FIRST] < 0:
-            self._state[_FIRST] = tick
-            self._bell.release()  # the child waits for its first pose
+        self._cstate[_LAST] = tick
+        if self._cstate[_FIRST] < 0:
+            self._cstate[_FIRST] = tick
+            self._cbell.release()  # the clock waits for its first pose
+
+    def start_clock(self, start_wall_s: float, period_s: float, realtime_priority: int | None = None) -> None:
+        """Clocked: stream time 0 is ``start_wall_s`` on ``time.perf_counter``, one tick per
+        ``period_s``; the clock runs under ``SCHED_FIFO`` at ``realtime_priority`` when given."""
+        if not self.clocked:
+            raise RuntimeError(f"{self._label()} is not clocked")
+        if self._sink is None:
+            self.open()
+        self._clock_values[0], self._clock_values[1] = float(start_wall_s), float(period_s)
+        self._clock_values[2] = float(realtime_priority or 0)
+        self._period_s = float(period_s)
+        self._cstate[_CLOCK] = 1
+        self._cbell.release()
 
     def close(self) -> None:
-        """The child sends the last pose (clocked: every queued one, on time), closes its sink and
-        exits; raises its error, if any.
+        """Clocked: the clock hands over every queued pose, on time, and exits; then the sink's
+        process sends the last pose, closes its sink and exits. Raises a child's error, if any.
 
         Safe to call twice.
         """
-        if self._proc is None:
+        if self._sink is None:
             return
-        self._state[_CLOSING] = 1
-        self._bell.release()
-        deadline = time.monotonic() + self.close_timeout_s
-        ready = wait_any([self._conn, self._proc.sentinel], timeout=self.close_timeout_s)
-        message = self._message() if ready else None
-        self._proc.join(max(0.0, min(5.0, deadline - time.monotonic())))
-        if message is None and self._proc.exitcode is None:
-            self._kill()
-            raise MdotError(f"{self._label()} did not close within {self.close_timeout_s:g} s; terminated")
-        if message is None:
-            err = self._died()
-            self._shutdown()
+        errors = {}  # child label -> its error (an error message or an MdotError)
+        for child, state, bell in ((self._clock, getattr(self, "_cstate", None), getattr(self, "_cbell", None)),
+                                   (self._sink, self._state, self._bell)):
+            if child is None:
+                continue
+            state[_CLOSING] = 1
+            bell.release()
+            message = child.wait(self.close_timeout_s)
+            child.proc.join(5.0)
+            if message is None and child.proc.exitcode is None:
+                child.kill()
+                errors[child.label] = MdotError(f"{child.label} did not close within {self.close_timeout_s:g} s; "
+                                                f"terminated")
+            elif message is None:
+                errors[child.label] = child.died()
+            elif message[0] == "error":
+                errors[child.label] = message
+            elif child is self._clock:
+                self.jitter_s = np.asarray(message[1], dtype=np.float64)
+        sink_label = self._sink.label
+        self._shutdown(kill=False)
+        if errors:  # the sink's own error first: it says what went wrong
+            label = sink_label if sink_label in errors else next(iter(errors))
+            err = errors[label]
+            if isinstance(err, tuple):
+                self._raise_from(err, label)
             raise err
-        self._shutdown()
-        if message[0] == "error":
-            self._raise_from(message)
-        if self.clocked and len(message) > 1:
-            self.jitter_s = np.asarray(message[1], dtype=np.float64)
 
-    def _kill(self) -> None:
-        self._proc.terminate()
-        self._proc.join(5.0)
-        if self._proc.exitcode is None:
-            self._proc.kill()
-            self._proc.join(5.0)
-        self._shutdown()
+    def _abort(self) -> None:
+        """After one child failed: ask the others to close their end (a robot eases to rest), then
+        forget them all."""
+        for child, state, bell in ((self._clock, getattr(self, "_cstate", None), getattr(self, "_cbell", None)),
+                                   (self._sink, self._state, self._bell)):
+            if child is not None and child.proc.exitcode is None:
+                state[_CLOSING] = 1
+                bell.release()
+                child.wait(self.close_timeout_s)
+        self._shutdown(kill=True)
 
-    def _shutdown(self) -> None:
-        """Forget the child (already exited or told to), keeping its final count."""
-        self._final = [int(v) for v in self._state]
-        self._proc.join(5.0)
-        self._conn.close()
-        self._proc = None
+    def _shutdown(self, *, kill: bool) -> None:
+        """Forget the children (exited, or killed when ``kill``), keeping their final counts."""
+        self._final = ([int(v) for v in self._state],
+                       [int(v) for v in self._cstate] if self.clocked and hasattr(self, "_cstate") else [0] * (_DRY + 1))
+        for child in (self._clock, self._sink):
+            if child is not None:
+                if kill and child.proc.exitcode is None:
+                    child.kill()
+                child.end()
+        self._sink = self._clock = None
 
     def __enter__(self) -> "ProcessSink":
         return self.open()

@@ -192,8 +192,8 @@ def open_sim_process(*, profile: str = "op3", gui: bool = False, video_path: str
     """The simulator of :func:`open_sim_sink` built and driven in its own process.
 
     Returns a :class:`mdot_live.process_sink.ProcessSink` (``sent``, ``skipped``): newest pose
-    first, or with ``clocked`` on the process's own clock (the control loop queues the poses
-    ahead); the simulator's errors surface in this process as :class:`MdotError` naming it.
+    first, or with ``clocked`` handed over at its time by a clock process (the control loop queues
+    the poses ahead); the simulator's errors surface in this process as :class:`MdotError` naming it.
     """
     from mdot_live.process_sink import ProcessSink
 
@@ -212,10 +212,10 @@ def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: f
 
 
 def open_robot_process(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0):
-    """The robot of :func:`open_robot_sink` in its own process on its own clock (a clocked
-    :class:`mdot_live.process_sink.ProcessSink`): the control loop queues each pose ahead and the
-    process writes it to the bus at its time; a child whose live process vanished eases the robot
-    to rest and turns the torque off."""
+    """The robot of :func:`open_robot_sink` in its own process, fed on time by a clock process (a
+    clocked :class:`mdot_live.process_sink.ProcessSink`): the control loop queues each pose ahead
+    and it reaches the robot's process at its time; a robot process whose live process vanished
+    eases the robot to rest and turns the torque off."""
     from mdot_live.process_sink import ProcessSink
 
     return ProcessSink(open_robot_sink, {"profile": str(profile), "port": None if port is None else str(port),

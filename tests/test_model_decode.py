@@ -117,7 +117,8 @@ def test_training_gradients_equal_the_round_trip():
         loss.backward()
         grads.append({k: p.grad.clone() for k, p in m.named_parameters() if p.grad is not None})
     assert grads[0].keys() == grads[1].keys()
-    assert {"cell.weight_ih", "cell.weight_hh", "out.weight", "decoder_init.weight", "local.0.weight"} <= grads[0].keys()
+    trained = {"cell.weight_ih", "cell.weight_hh", "out.weight", "decoder_init.weight", "local.0.weight"}
+    assert trained <= grads[0].keys()
     for k in grads[0]:
         torch.testing.assert_close(grads[0][k], grads[1][k], atol=1e-8, rtol=1e-6, msg=k)
     assert float(grads[0]["out.weight"].abs().max()) > 0 and float(grads[0]["cell.weight_hh"].abs().max()) > 0

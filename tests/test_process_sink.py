@@ -195,3 +195,24 @@ def test_a_live_process_stall_shorter_than_the_lead_costs_no_tick(tmp_path):
     assert sink.dry_ticks == 0 and sink.sent >= 15
     sends = [r for r in read_log(log) if r["event"] == "send"]
     assert all(r["wall_s"] >= loop.start_wall_s + r["time_s"] - 1e-6 for r in sends)
+
+
+def test_a_clocked_sinks_error_and_its_clocks_death_reach_the_parent(tmp_path):
+    period = 0.02
+    sink = ProcessSink(LogSink, {"log": str(tmp_path / "a"), "fail": "send"}, name="simulator", clocked=True).open()
+    assert sink.clock_pid not in (None, sink.pid, os.getpid())
+    sink.start_clock(time.perf_counter(), period)
+    with pytest.raises(MdotError, match=r"simulator process \(pid \d+\): RuntimeError: physics exploded"):
+        for k in range(1, 500):  # the clock hands the first due pose over; the next send raises
+            sink.send(ROT, TRANS, k * period)
+            time.sleep(period)
+    assert read_log(tmp_path / "a")[-1] == {"event": "close"}
+    sink.close()
+
+    sink = ProcessSink(LogSink, {"log": str(tmp_path / "b")}, name="simulator", clocked=True).open()
+    sink.start_clock(time.perf_counter(), period)
+    os.kill(sink.clock_pid, signal.SIGKILL)
+    time.sleep(0.5)
+    with pytest.raises(MdotError, match=r"simulator clock process \(pid \d+\) died \(exit code -9\)"):
+        sink.send(ROT, TRANS, 1.0)
+    assert read_log(tmp_path / "b")[-1] == {"event": "close"}  # the sink's process was closed too
