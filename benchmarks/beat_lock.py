@@ -90,14 +90,22 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
     return Motion(np.stack(sink.rot), np.stack(sink.trans), rate_hz), report
 
 
-def score(motion, music_beats_s, span_s) -> tuple[float, float, int]:
-    """(beat matching, chance level, dance beats) of ``motion`` within ``span_s``."""
+def score(motion, music_beats_s, span_s) -> tuple[float, float, int, float]:
+    """(beat matching, chance level, dance beats, median offset in ms of the dance beat nearest
+    each music beat, within a quarter of the beat interval) of ``motion`` within ``span_s``."""
     from training.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
 
     db = dance_beats(joint_positions(motion))
     db = db[(db >= span_s[0]) & (db <= span_s[1])]
     mb = music_beats_s[(music_beats_s >= span_s[0] - 1.0) & (music_beats_s <= span_s[1] + 1.0)]
-    return beat_matching(db, mb).ratio, beat_matching_chance(db, mb).ratio, len(db)
+    inner = mb[(mb >= span_s[0]) & (mb <= span_s[1])]
+    offset = float("nan")
+    if db.size and inner.size > 1:
+        d = db[None, :] - inner[:, None]
+        d = d[np.arange(len(inner)), np.abs(d).argmin(axis=1)]
+        d = d[np.abs(d) <= 0.25 * np.median(np.diff(inner))]
+        offset = float(np.median(d) * 1e3) if d.size else offset
+    return beat_matching(db, mb).ratio, beat_matching_chance(db, mb).ratio, len(db), offset
 
 
 def style_beat_intervals(report_path: Path) -> dict[str, float]:
@@ -222,16 +230,21 @@ def main() -> None:
         f, off = tracker_agreement(live_report, ref)
         rows.append((name, res, f))
         cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in (res[k] for k in keys))
-        print(f"{name:12s} {style:8s} {cells}   F {f:.2f} / {off:+.0f} ms; {note}, {len(ref)} beats", flush=True)
+        offsets = "/".join(f"{res[k][3]:+.0f}" for k in keys)
+        print(f"{name:12s} {style:8s} {cells}   F {f:.2f} / {off:+.0f} ms; {note}, {len(ref)} beats; dance beat - "
+              f"beat, median ms (same columns) {offsets}", flush=True)
     for group, pick in (("dataset", lambda n: not n.startswith("demo")), ("demo", lambda n: n.startswith("demo"))):
         sel = [r for n, r, _ in rows if pick(n)]
         if not sel:
             continue
         mean = {k: (np.mean([r[k][0] for r in sel]), np.mean([r[k][1] for r in sel])) for k in keys}
+        med = {k: np.nanmedian([r[k][3] for r in sel]) for k in keys}
         print(f"mean over {len(sel)} {group} songs: "
               + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} ({v[0] - v[1]:+.3f})" for k, v in mean.items())
               + f"; live(lock) - offline BM {100 * (mean['lock'][0] - mean['offline'][0]):+.1f} points, "
-              f"given beats (lock) - offline {100 * (mean['given'][0] - mean['offline'][0]):+.1f} points")
+              f"given beats (lock) - offline {100 * (mean['given'][0] - mean['offline'][0]):+.1f} points; "
+              "median over the songs of the dance beats' median offset from the beat (ms): "
+              + ", ".join(f"{k} {v:+.0f}" for k, v in med.items()))
 
 
 if __name__ == "__main__":

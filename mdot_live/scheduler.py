@@ -20,10 +20,14 @@ timed. Playback is a monotonic, smooth map from stream time to phase:
   ``fade_in_s`` (at most one beat), restarting the phase on the new beat if fully idle.
 
 Beat lock (on by default): for each coming beat (centre phase ``c``) the scheduler looks for a
-kinematic accent, the midpoint of the key interval with the lowest mean joint speed (forward
-kinematics of the key poses) that is a strict local minimum among its neighbours, refined by a
-parabola, within ``lock_window_beats`` of ``c`` among the key poses that exist, are not yet played
-(all of the window's key poses have arrived). The phase goal for that beat becomes the
+kinematic accent: the key interval with the lowest mean joint speed (forward kinematics of the key
+poses) that is a strict local minimum among its neighbours, within ``lock_window_beats`` of ``c``
+among the key poses that exist (all of the window's key poses have arrived), and in and around it
+the phase where the interpolated motion is slowest as the evaluation measures speed (central
+differences over +-``accent_span_s``, sampled every 0.01 beat). (The interval's midpoint refined by
+a parabola through the neighbouring intervals' speeds put the evaluation's minima 41 ms late on
+the demo waltz: the speed within a slerped key interval is not constant, and a slow stretch
+often ends in a sudden acceleration.) The phase goal for that beat becomes the
 accent's phase, so the slowest instant of the motion (a dance beat in the paper's sense, section
 5.6) lands on the music beat. When no reachable accent is known the previous beat's offset is
 kept (dancers accent consistently). Causality limits it: an accent later than the beat can only be
@@ -128,6 +132,9 @@ class Scheduler:
         Blend durations into and out of the idle stance (fade in is capped at one beat).
     lock_window_beats : float
         How far (in beats) from a beat the beat lock looks for its accent.
+    accent_span_s : float
+        Half-span of the central differences the accent's speed is measured with, seconds (0.04:
+        one frame at the paper's 25 fps evaluation rate).
     lock_memory_beats : int
         The accent offset aimed at is the median over this many recent beats (robust to a beat
         whose slowest instant is an outlier).
@@ -144,7 +151,7 @@ class Scheduler:
     GOAL_HORIZON_BEATS = 0.5  # goals are at least half a beat ahead: corrections spread over it
 
     def __init__(self, *, beat_lock: bool = True, idle_after_beats: float = 1.25, fade_out_s: float = 0.6,
-                 fade_in_s: float = 0.5, lock_window_beats: float = 0.25,
+                 fade_in_s: float = 0.5, lock_window_beats: float = 0.25, accent_span_s: float = 0.04,
                  lock_memory_beats: int = 8, rate_smoothing_s: float = 0.08, content_margin_s: float = 0.03,
                  idle_root_translation=(0.0, 0.0, 0.0), idle_rotations: np.ndarray | None = None) -> None:
         self.beat_lock = beat_lock
@@ -152,6 +159,7 @@ class Scheduler:
         self.fade_out_s = fade_out_s
         self.fade_in_s = fade_in_s
         self.lock_window_beats = lock_window_beats
+        self.accent_span_s = accent_span_s
         self.rate_smoothing_s = rate_smoothing_s
         self.content_margin_s = content_margin_s
         self._lock = threading.Lock()
@@ -296,10 +304,32 @@ class Scheduler:
         m = cand[np.argmin(speed[cand])]
         if mid[m] > hi:
             return None  # the accent is too late to aim at; a lesser one elsewhere would be worse
-        s0, s1, s2 = speed[m - 1], speed[m], speed[m + 1]
-        curv = s0 - 2 * s1 + s2
-        shift = 0.5 * (s0 - s2) / curv if curv > 1e-12 else 0.0  # vertex of the parabola
-        return float(mid[m] + np.clip(shift, -0.5, 0.5) / POSES_PER_BEAT)
+        # Inside and around the slowest key interval the played speed is not constant (slerp of
+        # the joint rotations, then FK): take the minimum of the speed the evaluation measures,
+        # central differences over +-accent_span_s of the interpolated motion, sampled densely.
+        h = self.accent_span_s / self.interval_s
+        grid = mid[m] + np.arange(-1.0, 1.0 + 1e-9, 0.1) / POSES_PER_BEAT
+        grid = grid[(grid - h >= self._kf_phase[0]) & (grid + h <= self._kf_phase[-1]) & (grid <= hi)]
+        if grid.size == 0:
+            return float(mid[m])
+        pos = self._positions_at(np.concatenate([grid - h, grid + h]))
+        d = np.linalg.norm(pos[grid.size:] - pos[:grid.size], axis=-1).mean(axis=-1)
+        return float(grid[np.argmin(d)])
+
+    def _interpolate(self, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Quaternions ``(n, 24, 4)`` and root translations ``(n, 3)`` of the content at phases
+        ``(n,)`` (slerp and linear interpolation between the key poses around each; lock held)."""
+        ph = self._kf_phase
+        m = np.clip(np.searchsorted(ph, phase, side="right") - 1, 0, len(ph) - 2)
+        u = np.clip((phase - ph[m]) / (ph[m + 1] - ph[m]), 0.0, 1.0)
+        q = R.slerp(self._kf_quat[m], self._kf_quat[m + 1], np.repeat(u[:, None], NUM_JOINTS, axis=1))
+        return q, self._kf_trans[m] + (self._kf_trans[m + 1] - self._kf_trans[m]) * u[:, None]
+
+    def _positions_at(self, phase: np.ndarray) -> np.ndarray:
+        """Joint positions ``(n, 24, 3)`` of the content at phases ``(n,)`` (lock held)."""
+        q, trans = self._interpolate(phase)
+        pos, _ = forward_kinematics(R.quaternion_to_matrix(q), trans)
+        return pos
 
     # ------------------------------------------------------------------ output (control thread)
 
@@ -352,13 +382,10 @@ class Scheduler:
     def _dance_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Slerp (rotations) and linear interpolation (translation) between the key poses around
         the current phase."""
-        ph = self._kf_phase
-        m = int(np.clip(np.searchsorted(ph, self.phase, side="right") - 1, 0, len(ph) - 1))
-        if m == len(ph) - 1:
-            return self._kf_quat[m], self._kf_trans[m]
-        u = float((self.phase - ph[m]) / (ph[m + 1] - ph[m]))
-        q = R.slerp(self._kf_quat[m], self._kf_quat[m + 1], np.full(NUM_JOINTS, u))
-        return q, (1.0 - u) * self._kf_trans[m] + u * self._kf_trans[m + 1]
+        if len(self._kf_phase) == 1:
+            return self._kf_quat[0], self._kf_trans[0]
+        q, trans = self._interpolate(np.array([self.phase]))
+        return q[0], trans[0]
 
     def _pose(self, t: float) -> ScheduledPose:
         w = _smoothstep(self.weight)
