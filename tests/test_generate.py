@@ -113,6 +113,7 @@ def test_shipped_checkpoint_loads():
     gen = Generator.load()
     assert set(gen.styles) == {"waltz", "tango", "cha-cha", "rumba"}
     assert DEFAULT_CHECKPOINT.stat().st_size < 20 * 2**20
+    assert set(gen.posture) == set(gen.styles) and gen.beat_interval_hint_s("waltz") > 0.5  # style_stats shipped
     beat, _ = gen.step(gen.init("waltz", 0), np.zeros((10, gen.feature_config.dim), np.float32), 0.5)
     assert np.isfinite(beat.rotations).all()
 
