@@ -42,14 +42,14 @@ import multiprocessing as mp
 import os
 import signal
 import time
-import traceback
-from collections import deque
 from multiprocessing.connection import wait as wait_any
 from typing import Callable
 
 import numpy as np
 
-from mdot_live.errors import ConfigError, MdotError
+from mdot_live.clock_process import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, SENT, SEQ, SKIPPED, SlotWriter,
+                                     clock_main, error_message, wait_for_bell)
+from mdot_live.errors import MdotError
 from mdot_live.sinks import POSE_ROW
 from mdot_live.skeleton import NUM_JOINTS
 
@@ -57,56 +57,16 @@ __all__ = ["ProcessSink"]
 
 _ROT = NUM_JOINTS * 9
 
-# Shared counters (int64). The sink's: the slot's sequence (2 per pose, odd while written),
-# closing, poses sent by the sink, poses skipped (overwritten before the sink's process took them).
-# The clock's: closing, poses handed over, ticks skipped because a hand-over ran past the next
-# deadline, the clock is set, the first and the last tick queued (-1: none), ticks due, ticks the
-# clock woke a whole period or more late for, ticks whose pose was not queued by their deadline.
-_SEQ, _CLOSING, _SENT, _SKIPPED, _CLOCK, _FIRST, _LAST, _DUE, _LATE, _DRY = range(10)
-_JITTER_CAPACITY = 60_000
-
-
-def _error_message(exc: BaseException) -> tuple:
-    cls = type(exc)
-    return ("error", cls.__module__, cls.__qualname__, str(exc),
-            "".join(traceback.format_exception(cls, exc, exc.__traceback__)))
-
-
-class _SlotWriter:
-    """The writing side of the newest-pose slot (the live process's, or the clock process's)."""
-
-    def __init__(self, row, time_s, state, bell) -> None:
-        self.slot = np.frombuffer(row, dtype=np.float32)
-        self.time_s, self.state, self.bell = time_s, state, bell
-        self.seq = int(state[_SEQ])
-
-    def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
-        self.state[_SEQ] = self.seq + 1  # odd: being written
-        self.slot[:_ROT] = np.asarray(rotations, dtype=np.float32).reshape(-1)
-        self.slot[_ROT:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
-        self.time_s.value = float(time_s)
-        self.seq += 2
-        self.state[_SEQ] = self.seq
-        self.bell.release()
-
-
 def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]:
     """(sequence, pose, time) of the newest complete pose in the slot (retried while being written)."""
     while True:
-        seq = int(state[_SEQ])
+        seq = int(state[SEQ])
         if seq % 2 == 0:
             pose, t = slot.copy(), float(time_s.value)
-            if int(state[_SEQ]) == seq:
+            if int(state[SEQ]) == seq:
                 return seq, pose, t
         time.sleep(0.0001)
 
-
-def _wait_for_bell(bell, parent_pid: int) -> bool:
-    """Sleep until rung (at most 0.5 s); False when the parent is gone."""
-    bell.acquire(timeout=0.5)
-    while bell.acquire(block=False):  # one wake-up for however many rings
-        pass
-    return os.getppid() == parent_pid
 
 
 def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn) -> None:
@@ -118,110 +78,32 @@ def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn)
         sink = factory(**kwargs)
         sink.open()
     except BaseException as exc:
-        conn.send(_error_message(exc))
+        conn.send(error_message(exc))
         return
     conn.send(("ready", os.getpid()))
     message: tuple = ("closed",)
     taken = 0  # sequence of the last pose sent (0: none yet)
     try:
         while True:
-            closing = bool(state[_CLOSING])  # read before the slot: a pose written before close is sent
-            if int(state[_SEQ]) == taken:
-                if closing or not _wait_for_bell(bell, parent_pid):
+            closing = bool(state[CLOSING])  # read before the slot: a pose written before close is sent
+            if int(state[SEQ]) == taken:
+                if closing or not wait_for_bell(bell, parent_pid):
                     break
                 continue
             seq, pose, t = _read_slot(slot, time_s, state)
-            state[_SKIPPED] += (seq - taken) // 2 - 1
+            state[SKIPPED] += (seq - taken) // 2 - 1
             taken = seq
             sink.send(pose[:_ROT].reshape(NUM_JOINTS, 3, 3), pose[_ROT:], t)
-            state[_SENT] += 1
+            state[SENT] += 1
     except BaseException as exc:
-        message = _error_message(exc)
+        message = error_message(exc)
     finally:
         try:
             sink.close()
         except BaseException as exc:
             if message[0] == "closed":
-                message = _error_message(exc)
+                message = error_message(exc)
     conn.send(message)
-
-
-def _clock_child(ring, cstate, cbell, slot_args, conn) -> None:
-    """The clock process: hand each queued pose to the sink's slot when it is due."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    jitter: deque = deque(maxlen=_JITTER_CAPACITY)
-    conn.send(("ready", os.getpid()))
-    try:
-        _run_clock(_SlotWriter(*slot_args), ring, cstate, cbell, os.getppid(), jitter)
-        message: tuple = ("closed", list(jitter))
-    except BaseException as exc:
-        message = _error_message(exc)
-    conn.send(message)
-
-
-def _run_clock(writer: _SlotWriter, ring, state, bell, parent_pid: int, jitter: deque) -> None:
-    """Hand tick ``k``'s queued pose over at ``start + k * period`` from the first tick queued
-    until closing and nothing is left.
-
-    ``ring = (poses, tags, times, clock)``: slot ``k % n`` holds tick ``k``'s pose when its tag is
-    ``k`` (the parent writes the tag last, after -1 while it writes); ``clock`` is ``(start_wall_s,
-    period_s, realtime priority or 0)``. Counted per tick: due; late (woke a whole period or more
-    after the deadline: skipped, not bunched); dry (no pose queued for it by then); skipped (the
-    previous hand-over ran past this deadline). ``jitter`` gets each hand-over's delay after its
-    deadline.
-    """
-    poses, tags, times, clock = ring
-    poses = np.frombuffer(poses, dtype=np.float32).reshape(len(tags), POSE_ROW)
-    tags = np.frombuffer(tags, dtype=np.int64)
-    times = np.frombuffer(times, dtype=np.float64)
-    n = len(tags)
-    while not (state[_CLOCK] and state[_FIRST] >= 0):
-        if state[_CLOSING] or not _wait_for_bell(bell, parent_pid):
-            return
-    start, period, priority = float(clock[0]), float(clock[1]), int(clock[2])
-    if priority:
-        try:  # pid 0: this process
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (OSError, AttributeError) as exc:
-            raise ConfigError(f"cannot run at real-time priority {priority} (needs Linux and root or "
-                              f"CAP_SYS_NICE): {exc}") from exc
-    k = int(state[_FIRST])
-    while True:
-        deadline = start + k * period
-        left = deadline - time.perf_counter()
-        slept = left > 0
-        while left > 0:
-            time.sleep(min(left, 0.25))
-            if os.getppid() != parent_pid:
-                return
-            left = deadline - time.perf_counter()
-        late = time.perf_counter() - deadline
-        if late >= period:  # missed at least one deadline: skip, don't bunch
-            missed = int(late // period)
-            state[_LATE if slept else _SKIPPED] += missed
-            state[_DUE] += missed
-            k += missed
-            late -= missed * period
-        closing = bool(state[_CLOSING])  # read before the queue: a pose queued before close is sent
-        if k > int(state[_LAST]):
-            if closing:
-                return
-            state[_DUE] += 1
-            state[_DRY] += 1
-            k += 1
-            continue
-        state[_DUE] += 1
-        slot = k % n
-        if int(tags[slot]) == k:
-            pose, t = poses[slot].copy(), float(times[slot])
-            if int(tags[slot]) == k:  # not overwritten while copied
-                writer.send(pose[:_ROT], pose[_ROT:], t)
-                state[_SENT] += 1
-                jitter.append(max(late, 0.0))
-                k += 1
-                continue
-        state[_DRY] += 1  # the parent was too late for this tick (it skipped it)
-        k += 1
 
 
 class _Child:
@@ -332,24 +214,24 @@ class ProcessSink:
     @property
     def sent(self) -> int:
         """Poses the child's sink received."""
-        return self._count(_SENT)
+        return self._count(SENT)
 
     @property
     def skipped(self) -> int:
         """Poses the sink had no time for (see the class's attributes)."""
-        return self._count(_SKIPPED) + (self._count(_SKIPPED, clock=True) if self.clocked else 0)
+        return self._count(SKIPPED) + (self._count(SKIPPED, clock=True) if self.clocked else 0)
 
     @property
     def due(self) -> int:
-        return self._count(_DUE, clock=True) if self.clocked else 0
+        return self._count(DUE, clock=True) if self.clocked else 0
 
     @property
     def late_ticks(self) -> int:
-        return self._count(_LATE, clock=True) if self.clocked else 0
+        return self._count(LATE, clock=True) if self.clocked else 0
 
     @property
     def dry_ticks(self) -> int:
-        return self._count(_DRY, clock=True) if self.clocked else 0
+        return self._count(DRY, clock=True) if self.clocked else 0
 
     @property
     def underruns(self) -> int:
@@ -401,11 +283,11 @@ class ProcessSink:
         message = child.wait(self.open_timeout_s)
         if message is not None and message[0] == "ready":
             return child
+        child.proc.join(1.0)  # its pipe closes as it exits: the exit code follows a moment later
         if message is None and child.proc.exitcode is None:
             child.kill()
             child.end()
             raise MdotError(f"{child.label} did not open within {self.open_timeout_s:g} s")
-        child.proc.join(1.0)
         child.end()
         if message is None:
             raise child.died()
@@ -417,14 +299,14 @@ class ProcessSink:
             return self
         ctx = mp.get_context("spawn")
         row, time_s = ctx.RawArray("f", POSE_ROW), ctx.RawValue("d", 0.0)
-        self._state = ctx.RawArray("q", _DRY + 1)
+        self._state = ctx.RawArray("q", DRY + 1)
         self._bell = ctx.Semaphore(0)
         self._final = None
         self._sink = self._start(ctx, _sink_child, (self.factory, self.kwargs, row, time_s, self._state, self._bell),
                                  f"{self.name} process", self.name)
         self.pid = self._sink.pid
         if not self.clocked:
-            self._writer = _SlotWriter(row, time_s, self._state, self._bell)
+            self._writer = SlotWriter(row, time_s, self._state, self._bell)
             return self
         n = self.ring_slots
         ring = (ctx.RawArray("f", n * POSE_ROW), ctx.RawArray("q", n), ctx.RawArray("d", n), ctx.RawArray("d", 3))
@@ -434,11 +316,11 @@ class ProcessSink:
         self._ring_times = np.frombuffer(ring[2], dtype=np.float64)
         self._clock_values = ring[3]
         self._period_s: float | None = None
-        self._cstate = ctx.RawArray("q", _DRY + 1)
-        self._cstate[_FIRST] = self._cstate[_LAST] = -1
+        self._cstate = ctx.RawArray("q", DRY + 1)
+        self._cstate[FIRST] = self._cstate[LAST] = -1
         self._cbell = ctx.Semaphore(0)
         try:
-            self._clock = self._start(ctx, _clock_child, (ring, self._cstate, self._cbell,
+            self._clock = self._start(ctx, clock_main, (ring, self._cstate, self._cbell,
                                                           (row, time_s, self._state, self._bell)),
                                       f"{self.name} clock process", f"{self.name}-clock")
         except BaseException:
@@ -459,7 +341,7 @@ class ProcessSink:
         if self._period_s is None:
             raise RuntimeError(f"{self._label()}: start_clock() before queueing poses")
         tick = int(round(time_s / self._period_s))
-        if tick <= int(self._cstate[_LAST]):
+        if tick <= int(self._cstate[LAST]):
             return  # a tick already queued
         slot = tick % self.ring_slots
         self._ring_tags[slot] = -1  # being written
@@ -467,9 +349,9 @@ class ProcessSink:
         self._ring_poses[slot, _ROT:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
         self._ring_times[slot] = time_s
         self._ring_tags[slot] = tick
-        self._cstate[_LAST] = tick
-        if self._cstate[_FIRST] < 0:
-            self._cstate[_FIRST] = tick
+        self._cstate[LAST] = tick
+        if self._cstate[FIRST] < 0:
+            self._cstate[FIRST] = tick
             self._cbell.release()  # the clock waits for its first pose
 
     def start_clock(self, start_wall_s: float, period_s: float, realtime_priority: int | None = None) -> None:
@@ -482,7 +364,7 @@ class ProcessSink:
         self._clock_values[0], self._clock_values[1] = float(start_wall_s), float(period_s)
         self._clock_values[2] = float(realtime_priority or 0)
         self._period_s = float(period_s)
-        self._cstate[_CLOCK] = 1
+        self._cstate[CLOCK] = 1
         self._cbell.release()
 
     def close(self) -> None:
@@ -498,7 +380,7 @@ class ProcessSink:
                                    (self._sink, self._state, self._bell)):
             if child is None:
                 continue
-            state[_CLOSING] = 1
+            state[CLOSING] = 1
             bell.release()
             message = child.wait(self.close_timeout_s)
             child.proc.join(5.0)
@@ -527,7 +409,7 @@ class ProcessSink:
         for child, state, bell in ((self._clock, getattr(self, "_cstate", None), getattr(self, "_cbell", None)),
                                    (self._sink, self._state, self._bell)):
             if child is not None and child.proc.exitcode is None:
-                state[_CLOSING] = 1
+                state[CLOSING] = 1
                 bell.release()
                 child.wait(self.close_timeout_s)
         self._shutdown(kill=True)
@@ -535,7 +417,7 @@ class ProcessSink:
     def _shutdown(self, *, kill: bool) -> None:
         """Forget the children (exited, or killed when ``kill``), keeping their final counts."""
         self._final = ([int(v) for v in self._state],
-                       [int(v) for v in self._cstate] if self.clocked and hasattr(self, "_cstate") else [0] * (_DRY + 1))
+                       [int(v) for v in self._cstate] if self.clocked and hasattr(self, "_cstate") else [0] * (DRY + 1))
         for child in (self._clock, self._sink):
             if child is not None:
                 if kill and child.proc.exitcode is None:
