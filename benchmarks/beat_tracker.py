@@ -10,7 +10,9 @@ Honesty:
 - The beat networks were trained on part of gtzan_dev: each excerpt is scored by the ensemble of
   fold networks (``beat_net_fold{F}_seed{S}.npz``, one per seed) trained without its fold.
 - ``--singles`` also scores each fold network alone and the ensembles of the first k seeds (the
-  spread between training runs).
+  spread between training runs). ``--tags`` names the recipes in the ensemble (file-name tags,
+  "" for ``beat_net_seed{S}``); ``--compare-tags`` also scores each recipe's networks alone, on
+  GTZAN (fold networks) and on the dance songs (full-data networks), in the same run.
 - ``--tune`` chooses the filter settings (coordinate search over a small grid, mean F) on one
   fold's excerpts and scores the other fold's with them ("cross-validated settings"); it also
   reports the choice on all 40 excerpts, which is in-sample.
@@ -23,6 +25,7 @@ Usage::
 
     python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--test-split]
                                       [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3]
+                                      [--tags "" flux] [--compare-tags]
                                       [--madmom-centred] [--no-gtzan]
 """
 
@@ -42,7 +45,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from mdot_live.beats import (  # noqa: E402
-    N_SHIPPED_NETS, BeatActivationEnsemble, OnlineBeatTracker, madmom_online_beats)
+    N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble, OnlineBeatTracker, madmom_online_beats)
 from mdot_live.features import FeatureConfig, StreamingFeatures, load_audio, offline_beats  # noqa: E402
 from mdot_live.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 
@@ -149,6 +152,10 @@ def summarise(rows: dict[str, list[dict]], cpu: dict[str, float | None], audio_s
               f"{np.mean([x['AMLt'] for x in r]):6.3f} {delay} {cpu_txt}")
 
 
+def _tag_name(tag: str) -> str:
+    return tag or "base"
+
+
 def _key(settings: dict) -> str:
     return json.dumps(settings, sort_keys=True)
 
@@ -216,13 +223,17 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
     folds = fold_of(paths)
     from training.train_beat_net import fold_net_name
 
-    ens = {f: BeatActivationEnsemble.load([args.fold_dir / fold_net_name(f, s) for s in args.seeds])
+    nets = [(t, s) for t in args.tags for s in args.seeds]
+    ens = {f: BeatActivationEnsemble.load([args.fold_dir / fold_net_name(f, s, t) for t, s in nets])
            for f in sorted(set(folds.values()))}
     default: dict = {}
-    K = len(args.seeds)
+    K = len(nets)
     ours = f"ours, ensemble of {K} (shipped settings)"
     rows: dict[str, list[dict]] = {ours: []}
     cpu: dict[str, float | None] = {ours: 0.0}
+    if args.compare_tags and len(args.tags) > 1:
+        for t in args.tags:
+            rows[f"  {_tag_name(t)} nets only ({len(args.seeds)})"] = []
     if args.lead:
         lead_name = f"ours, ensemble of {K}, {args.lead} frames ahead"
         rows[lead_name], cpu[lead_name] = [], 0.0
@@ -241,6 +252,11 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
         events, t = track(frames, c["mean_act"], config, default)
         rows[ours].append(score_events(ref, events))
         cpu[ours] += t_feat + t_net + t
+        if args.compare_tags and len(args.tags) > 1:
+            for t in args.tags:
+                sub = [j for j, (tj, _) in enumerate(nets) if tj == t]
+                rows[f"  {_tag_name(t)} nets only ({len(args.seeds)})"].append(
+                    score_events(ref, track(frames, act[sub].mean(axis=0), config, default)[0]))
         if args.lead:
             events, t = track(frames, c["mean_act"], config, {"lead_frames": args.lead})
             rows[lead_name].append(score_events(ref, events))
@@ -248,20 +264,20 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
     print(f"ours: {len(clips)} clips tracked ({time.time() - t_start:.0f} s)", flush=True)
 
     if args.singles:
-        for j, s in enumerate(args.seeds):
-            name = f"  single net, seed {s}"
+        for j, (tag, s) in enumerate(nets):
+            name = f"  single net, {_tag_name(tag)} seed {s}"
             rows[name], cpu[name] = [], 0.0
             for c in clips:
                 events, t = track(c["frames"], c["act"][j], config, default)
                 rows[name].append(score_events(c["ref"], events))
                 cpu[name] = None
         for k in range(2, K):
-            name = f"  ensemble of seeds {args.seeds[:k]}"
+            name = f"  ensemble of the first {k} nets"
             rows[name], cpu[name] = [], None
             for c in clips:
                 events, _ = track(c["frames"], c["act"][:k].mean(axis=0), config, default)
                 rows[name].append(score_events(c["ref"], events))
-        singles = [np.mean([x["F"] for x in rows[f"  single net, seed {s}"]]) for s in args.seeds]
+        singles = [np.mean([x["F"] for x in rows[f"  single net, {_tag_name(t)} seed {s}"]]) for t, s in nets]
         print(f"single nets: F mean {np.mean(singles):.3f}, sd {np.std(singles, ddof=1) if K > 1 else 0:.3f}, "
               f"range {min(singles):.3f}-{max(singles):.3f}", flush=True)
 
@@ -333,6 +349,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fold-dir", type=Path, default=ASSET_DIR,
                         help="folder of beat_net_fold{F}_seed{S}.npz (train_beat_net.py --only folds --out-dir)")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(range(N_SHIPPED_NETS)))
+    parser.add_argument("--tags", nargs="+", default=list(SHIPPED_TAGS),
+                        help='recipes of the ensemble by file-name tag ("" = beat_net_seed{S}.npz)')
+    parser.add_argument("--compare-tags", action="store_true",
+                        help="also score each recipe's networks alone (GTZAN and dance songs)")
     parser.add_argument("--singles", action="store_true", help="also score each fold network alone")
     parser.add_argument("--tune", action="store_true", help="cross-validate the filter settings across the folds")
     args = parser.parse_args(argv)
@@ -352,7 +372,14 @@ def main(argv: list[str] | None = None) -> int:
         from training.train_beat_net import dance_songs
 
         songs = [n for n, _, held_out in dance_songs(dance) if held_out][: args.dance]
-        dnames = [f"ours, shipped ensemble of {len(shipped)}"] + ([] if args.skip_madmom else ["madmom online"])
+        from training.train_beat_net import net_name
+
+        subsets = {}
+        if args.compare_tags and len(args.tags) > 1:
+            subsets = {f"ours, {_tag_name(t)} nets only ({len(args.seeds)})":
+                       BeatActivationEnsemble.load([ASSET_DIR / net_name(s, t) for s in args.seeds]) for t in args.tags}
+        dnames = ([f"ours, shipped ensemble of {len(shipped)}"] + list(subsets)
+                  + ([] if args.skip_madmom else ["madmom online"]))
         drows: dict[str, list[dict]] = {n: [] for n in dnames}
         dcpu: dict[str, float | None] = dict.fromkeys(dnames, 0.0)
         dur = 0.0
@@ -366,12 +393,18 @@ def main(argv: list[str] | None = None) -> int:
             events, t = track(frames, act.mean(axis=0), config, settings)
             dcpu[dnames[0]] += t_feat + t_net + t
             drows[dnames[0]].append(score_events(ref, events))
+            for sub_name, sub in subsets.items():
+                sub_act, t_sub = activations(sub, frames, block_frames)
+                events, t = track(frames, sub_act.mean(axis=0), config, settings)
+                dcpu[sub_name] += t_feat + t_sub + t
+                drows[sub_name].append(score_events(ref, events))
             if not args.skip_madmom:
                 t0 = time.process_time()
                 mm = madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=60.0))
                 dcpu["madmom online"] += time.process_time() - t0
                 drows["madmom online"].append(score_events(ref, mm))
-            print(f"  {name:16s} " + "  ".join(f"{n.split(',')[0]} {drows[n][-1]['F']:.2f}" for n in dnames), flush=True)
+            short = [n.split(",")[0] if n in (dnames[0], "madmom online") else n.split(", ")[1].split(" ")[0] for n in dnames]
+            print(f"  {name:16s} " + "  ".join(f"{sh} {drows[n][-1]['F']:.2f}" for sh, n in zip(short, dnames)), flush=True)
         if songs:
             summarise(drows, dcpu, dur, "held-out dance songs vs level-fixed librosa beats (first 60 s)")
     if args.test_split:

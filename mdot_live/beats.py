@@ -4,8 +4,10 @@ Pipeline, one feature frame (50 fps) at a time, never looking ahead:
 
 1. Beat activation ``a_t`` in [0, 1]: the mean of an ensemble of small GRU networks
    (:class:`BeatActivationEnsemble` of :class:`BeatActivationNet`, weights in
-   ``mdot_live/assets/beat_net_seed*.npz``, trained by ``training/train_beat_net.py``) reads the shared
-   feature frames (MFCC, delta, chroma, onset strength). When only onset strength is available the
+   ``mdot_live/assets/beat_net_seed*.npz`` and ``beat_net_flux_seed*.npz``, trained by
+   ``training/train_beat_net.py``) reads the shared feature frames (MFCC, delta, chroma, onset
+   strength; the "flux" nets also a band-wise spectral flux rebuilt from the MFCC, see
+   :func:`beat_net_inputs`). When only onset strength is available the
    tracker normalises it adaptively instead.
 2. Tempo and phase: a forward (filtering) pass of the bar-pointer hidden Markov model of
    Krebs, Böck & Widmer [1]_: hidden state = (beat interval ``T`` in frames, position ``p`` in
@@ -47,8 +49,11 @@ __all__ = ["BeatActivationEnsemble", "BeatActivationNet", "BeatEvent", "OnlineBe
            "INPUT_RECIPES", "beat_net_inputs", "input_dim", "whole_file_inputs"]
 
 N_SHIPPED_NETS = 4
-#: The shipped ensemble: networks trained on all the beat data with seeds 0..N-1.
-DEFAULT_BEAT_NETS = tuple(ASSET_DIR / f"beat_net_seed{s}.npz" for s in range(N_SHIPPED_NETS))
+#: Training recipes of the shipped ensemble, by file-name tag ("": the first recipe, ``beat_net_seed{S}``).
+SHIPPED_TAGS = ("", "flux")
+#: The shipped ensemble: for each tag, the networks trained on all the beat data with seeds 0..N-1.
+DEFAULT_BEAT_NETS = tuple(ASSET_DIR / f"beat_net_{t + '_' if t else ''}seed{s}.npz"
+                          for t in SHIPPED_TAGS for s in range(N_SHIPPED_NETS))
 
 
 @dataclass(frozen=True)
@@ -244,22 +249,25 @@ class BeatActivationNet:
 class BeatActivationEnsemble:
     """Mean activation of several beat networks trained on the same features (e.g. other seeds).
 
-    ``a_t = (1/K) Σ_k a_t^(k)``, as madmom averages its networks. The K GRUs run as one stacked
-    recurrence, so an ensemble costs much less than K separate networks.
+    ``a_t = (1/K) Σ_k a_t^(k)``, as madmom averages its networks. Networks of the same input
+    recipe and hidden size run as one stacked recurrence, so an ensemble costs much less than K
+    separate networks; networks of other recipes or sizes form further stacks.
 
     Parameters
     ----------
     nets : sequence of BeatActivationNet
-        At least one; all with the same feature config and hidden size.
+        At least one; all with the same feature config.
     """
 
     def __init__(self, nets) -> None:
         nets = list(nets)
         if not nets:
             raise ValueError("a beat network ensemble needs at least one network")
+        if any(n.feature_config != nets[0].feature_config for n in nets):
+            raise CheckpointError("beat networks of an ensemble were trained on different feature configs")
         self.nets = nets
         self.feature_config = nets[0].feature_config
-        self._run = _StackedGRU(nets)
+        self._run = _GroupedGRU(nets)
 
     @classmethod
     def load(cls, paths=None) -> "BeatActivationEnsemble":
@@ -268,18 +276,15 @@ class BeatActivationEnsemble:
         Raises
         ------
         CheckpointError
-            A file is missing, unreadable or lacks a weight, or the networks do not fit together.
+            A file is missing, unreadable or lacks a weight, or was trained on another feature config.
         """
         paths = [Path(p) for p in (DEFAULT_BEAT_NETS if paths is None else paths)]
         if not paths:
             raise CheckpointError("no beat network files given")
         nets = [BeatActivationNet.load(p) for p in paths]
         for p, net in zip(paths, nets):
-            if (net.feature_config != nets[0].feature_config or net.hidden_size != nets[0].hidden_size
-                    or net.inputs != nets[0].inputs):
-                raise CheckpointError(f"beat network {p} does not match {paths[0]} (feature config, "
-                                      f"hidden size {net.hidden_size} vs {nets[0].hidden_size} or inputs "
-                                      f"{net.inputs!r} vs {nets[0].inputs!r})")
+            if net.feature_config != nets[0].feature_config:
+                raise CheckpointError(f"beat network {p} was trained on another feature config than {paths[0]}")
         return cls(nets)
 
     def __len__(self) -> int:
@@ -362,6 +367,28 @@ class _StackedGRU:
             out[:, t] = h[:, 0]
         self._h = h
         return _sigmoid(np.einsum("knh,kh->kn", out, self._w_out) + self._b_out[:, None])
+
+
+class _GroupedGRU:
+    """Stacks of beat networks, one per (input recipe, hidden size); activations in the nets' order."""
+
+    def __init__(self, nets) -> None:
+        keys = [(n.inputs, n.hidden_size) for n in nets]
+        self._index = [[i for i, k in enumerate(keys) if k == key] for key in dict.fromkeys(keys)]
+        self._stacks = [_StackedGRU([nets[i] for i in idx]) for idx in self._index]
+        self._order = np.argsort(np.concatenate(self._index))
+
+    def fresh(self) -> "_GroupedGRU":
+        new = copy.copy(self)
+        new._stacks = [s.fresh() for s in self._stacks]
+        return new
+
+    def reset(self) -> None:
+        for s in self._stacks:
+            s.reset()
+
+    def push(self, frames: np.ndarray) -> np.ndarray:
+        return np.concatenate([s.push(frames) for s in self._stacks])[self._order]
 
 
 class _OnsetActivation:

@@ -208,10 +208,12 @@ def test_net_weight_errors(tmp_path):
 
 
 def test_shipped_weights_are_small():
-    from mdot_live.beats import DEFAULT_BEAT_NETS, N_SHIPPED_NETS
+    from mdot_live.beats import DEFAULT_BEAT_NETS, N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble
     from mdot_live.paths import ASSET_DIR
 
-    assert len(DEFAULT_BEAT_NETS) == N_SHIPPED_NETS >= 3
+    assert len(DEFAULT_BEAT_NETS) == N_SHIPPED_NETS * len(SHIPPED_TAGS) and N_SHIPPED_NETS >= 3
+    recipes = [net.inputs for net in BeatActivationEnsemble.load().nets]
+    assert sorted(set(recipes)) == ["frames+d2", "frames+d2+flux"]
     assert all(p.is_file() for p in DEFAULT_BEAT_NETS)
     assert sum(p.stat().st_size for p in ASSET_DIR.glob("beat_net*.npz")) < 2_000_000
 
@@ -252,6 +254,27 @@ def test_ensemble_is_the_mean_of_its_nets(tmp_path):
     np.testing.assert_allclose(ens.push_each(frames), singles, atol=1e-12)
 
 
+def test_mixed_ensemble_is_the_mean_of_its_nets(tmp_path):
+    """Nets of other input recipes and hidden sizes run in their own stacks; the mean is over all, in order."""
+    import copy
+
+    from mdot_live.beats import BeatActivationEnsemble
+
+    config = FeatureConfig()
+    specs = [(8, "frames+d2"), (8, "frames+d2+flux"), (12, "frames+d2"), (8, "frames+d2"), (12, "frames+d2+flux")]
+    paths = []
+    for seed, (hidden, inputs) in enumerate(specs):
+        paths.append(tmp_path / f"m{seed}.npz")
+        np.savez(paths[-1], **_random_net(config, hidden, seed, inputs=inputs))
+    frames = np.random.default_rng(8).standard_normal((40, config.dim))
+    singles = np.stack([BeatActivationNet.load(p).push(frames) for p in paths])
+    ens = BeatActivationEnsemble.load(paths)
+    np.testing.assert_allclose(ens.push_each(frames[:9]), singles[:, :9], atol=1e-12)
+    other = copy.copy(ens)  # own stream state: starts afresh
+    np.testing.assert_allclose(other.push(frames), singles.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(ens.push(frames[9:]), singles[:, 9:].mean(axis=0), atol=1e-12)
+
+
 def test_trackers_sharing_an_ensemble_keep_their_own_state():
     from mdot_live.beats import BeatActivationEnsemble
 
@@ -279,10 +302,10 @@ def test_ensemble_file_errors(tmp_path):
     corrupt.write_bytes(good.read_bytes()[:300])  # a truncated zip
     with pytest.raises(CheckpointError, match="corrupt.npz"):
         BeatActivationEnsemble.load([good, corrupt])
-    wide = tmp_path / "wide.npz"
-    np.savez(wide, **_random_net(config, 12, 1))
-    with pytest.raises(CheckpointError, match="wide.npz"):
-        BeatActivationEnsemble.load([good, wide])
+    other_config = tmp_path / "other_config.npz"
+    np.savez(other_config, **_random_net(FeatureConfig(n_mfcc=13), 8, 1))
+    with pytest.raises(CheckpointError, match="other_config.npz"):
+        BeatActivationEnsemble.load([good, other_config])
     bad_shape = _random_net(config, 8, 2)
     bad_shape["w_hh"] = bad_shape["w_hh"][:, :5]
     np.savez(tmp_path / "shape.npz", **bad_shape)
@@ -290,10 +313,6 @@ def test_ensemble_file_errors(tmp_path):
         BeatActivationEnsemble.load([tmp_path / "shape.npz"])
     with pytest.raises(CheckpointError, match="no beat network"):
         BeatActivationEnsemble.load([])
-    flux = tmp_path / "flux.npz"
-    np.savez(flux, **_random_net(config, 8, 3, inputs="frames+d2+flux"))
-    with pytest.raises(CheckpointError, match="flux.npz"):
-        BeatActivationEnsemble.load([good, flux])  # other inputs
     for name, inputs, w in [("unknown.npz", "frames+d9", _random_net(config, 8, 4)),
                             ("short_inputs.npz", "frames+d2+flux", _random_net(config, 8, 5))]:
         w["inputs"] = np.array(inputs)  # unknown recipe; weights sized for fewer inputs than it has

@@ -8,13 +8,15 @@ Honest evaluation: the GTZAN excerpts are split into two folds (two excerpts per
 ``--folds`` trains one network per fold on everything except that fold; the benchmark scores
 each excerpt with the network that never saw it. The shipped default network is trained on all.
 
-The tracker averages an ensemble of networks that differ only in their seed: run this once per
-seed (``beat_net_seed{S}.npz`` and ``beat_net_fold{F}_seed{S}.npz``).
+The tracker averages an ensemble of networks of two recipes that differ otherwise only in their
+seed: run this once per seed and recipe (``beat_net_[TAG_]seed{S}.npz`` and
+``beat_net_[TAG_]fold{F}_seed{S}.npz``).
 
 Usage::
 
     python training/train_beat_net.py --seed S            # features cache + fold nets + full net
     python training/train_beat_net.py --only all --seed S # just the full-data net of seed S
+    python training/train_beat_net.py --seed S --tag flux --inputs frames+d2+flux --dance-speeds --dance-weight 0.2
 
 About two minutes per network on one idle core (features are cached after the first run).
 """
@@ -332,14 +334,14 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
     }
 
 
-def net_name(seed: int) -> str:
-    """File name of the network trained on all the data with ``seed`` (one of the shipped ensemble)."""
-    return f"beat_net_seed{seed}.npz"
+def net_name(seed: int, tag: str = "") -> str:
+    """File name of the network of recipe ``tag`` trained on all the data with ``seed``."""
+    return f"beat_net_{tag + '_' if tag else ''}seed{seed}.npz"
 
 
-def fold_net_name(fold: int, seed: int) -> str:
-    """File name of the network trained without GTZAN fold ``fold``, with ``seed``."""
-    return f"beat_net_fold{fold}_seed{seed}.npz"
+def fold_net_name(fold: int, seed: int, tag: str = "") -> str:
+    """File name of the network of recipe ``tag`` trained without GTZAN fold ``fold``, with ``seed``."""
+    return f"beat_net_{tag + '_' if tag else ''}fold{fold}_seed{seed}.npz"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -355,6 +357,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="share of the dance songs (and of their speed-changed copies) in a batch")
     parser.add_argument("--dance-speeds", action="store_true",
                         help=f"add speed-changed copies of the trained-on dance songs (x{DANCE_SPEEDS})")
+    parser.add_argument("--tag", default="", help="recipe name in the file names (beat_net_TAG_seedS.npz)")
     parser.add_argument("--out-dir", type=Path, default=ASSET_DIR)
     args = parser.parse_args(argv)
     import torch
@@ -370,9 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     items = [i for i in items if i["source"] not in ("dance_test", "dance_off_level")]
     runs = []
     if args.only in (None, "folds"):
-        runs += [(fold_net_name(f, args.seed), [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
+        runs += [(fold_net_name(f, args.seed, args.tag), [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
     if args.only in (None, "all"):
-        runs.append((net_name(args.seed), items))
+        runs.append((net_name(args.seed, args.tag), items))
     for name, train_items in runs:
         print(f"training {name} on {len(train_items)} items", flush=True)
         net = train(train_items, config, steps=args.steps, hidden=args.hidden, seed=args.seed,
