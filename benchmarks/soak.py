@@ -1,6 +1,8 @@
 """Soak test: a long song played in real time through the whole live path (10 minutes by default).
 
-Prints, at the end: dropped audio blocks, control-loop underruns, control jitter, and the
+Prints, at the end: dropped audio blocks, control-loop underruns, control jitter (against a bare
+clock process with a null sink fed half a second ahead over the same minutes: the machine's own
+wake-up delays), the live process's late wake-ups, and the
 resident memory of the whole process tree (this process and its children: the simulator's
 process with ``--sim``) after the first minute and at the end (growth must stay under 10 MB),
 with the live process's and the children's share. The poses go to the recorder (spilled to disk
@@ -70,10 +72,12 @@ def main() -> None:
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
     args = p.parse_args()
 
-    from latency import load_generator
+    from latency import load_generator, null_process
 
     from mdot_live.audio_in import ArraySource
     from mdot_live.beats import OnlineBeatTracker
+    from mdot_live.control_loop import ControlLoop
+    from mdot_live.scheduler import Scheduler
     from mdot_live.sinks import Recorder, open_sim_process
     from mdot_live.stream import Performance, PerformanceConfig
     from mdot_live.synth import synth_music
@@ -107,8 +111,25 @@ def main() -> None:
 
     sampler = threading.Thread(target=sample_memory, daemon=True)
     sampler.start()
+    # Baseline in the same run: a bare clock process (null sink) fed half a second ahead by an idle
+    # control loop, started with the performance's: its late wake-ups are the machine's own.
+    bare = null_process().open()
+    bare_loop = ControlLoop(Scheduler(), [bare], rate_hz=args.rate, realtime_priority=args.realtime_priority,
+                            lead_s=0.5)
+
+    def start_bare() -> None:
+        while not perf.control.running and not done.is_set():
+            time.sleep(0.01)
+        if perf.control.running:
+            bare_loop.start(time.perf_counter())
+
+    starter = threading.Thread(target=start_bare, daemon=True)
+    starter.start()
     report = perf.run()
     done.set()
+    starter.join()
+    bare_loop.stop()
+    bare.close()
     sampler.join()
     # Only the samples while the music played (closing writes the recording, the simulator exits).
     samples = [s for s in samples if s[0] <= args.duration_s]
@@ -120,6 +141,9 @@ def main() -> None:
           f"underruns {report.underruns} in {report.ticks} ticks, where the poses leave ({where}); "
           f"jitter p50 {report.jitter_p50_ms:.3f} ms p99 {report.jitter_p99_ms:.3f} ms; "
           f"load average at the end {os.getloadavg()[0]:.1f}")
+    print(f"baseline, the same minutes: a bare clock process (null sink, fed 0.5 s ahead): {bare.late_ticks} late "
+          f"wake-ups in {bare.due} ticks ({bare.dry_ticks} dry); jitter p50 "
+          f"{np.percentile(bare.jitter_s, 50) * 1e3:.3f} ms p99 {np.percentile(bare.jitter_s, 99) * 1e3:.3f} ms")
     st = perf.control.stats
     stalls = np.asarray(st.stalls_s) * 1e3
     print(f"live process: poses computed {perf.control.lead_s * 1e3:.0f} ms ahead; {report.late_poses} computed a "
