@@ -312,3 +312,17 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     assert table["epoch_0005.pt"]["fid"] != table["epoch_0010.pt"]["fid"]
     assert "diversity" in table["ground truth"] and json.loads((run / "selection.json").read_text())["chosen"] == sel["chosen"]
     assert load_checkpoint(out).training_state is None
+    # the final round among near-tied runs: the named files, the larger round, the lowest FID
+    val = ["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"]
+    import shutil
+
+    files = [tmp_path / "pick_a.pt", run / "epoch_0010.pt"]  # any names, e.g. runs' selected.pt
+    shutil.copy(run / "epoch_0005.pt", files[0])
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        S.final_round(files + [run / "none.pt"], cache=tmp_path / "cache", split=split, classifier=clf,
+                      validation=val, out=tmp_path / "final.json")
+    chosen = S.final_round(files, cache=tmp_path / "cache", split=split, classifier=clf, validation=val,
+                           out=tmp_path / "final.json")
+    final = json.loads((tmp_path / "final.json").read_text())
+    assert final["round"] == S.FINAL_ROUND and final["chosen"] == str(chosen)
+    assert str(chosen) == min(map(str, files), key=lambda k: final["table"][k]["fid"])

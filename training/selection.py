@@ -9,6 +9,10 @@ the table in ``metadata["selection"]``, and the table as ``RUN_DIR/selection.jso
 
 The same rule picks the checkpoint of every method, so baselines and ablations are compared at
 their best epoch by a criterion none of them was tuned on.
+
+Runs of one method that end in a near-tie go to a final round: ``python -m training.selection
+--final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
+dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID.
 """
 
 from __future__ import annotations
@@ -25,6 +29,10 @@ VALIDATION_SEQUENCES = ("DANCE_W_3", "DANCE_W_10", "DANCE_W_20", "DANCE_R_2", "D
 """Training-split songs the selection dances (every style; the same list chose the first shipped model)."""
 
 RULE = "lowest FID on the validation songs (training split), against the training data"
+ROUND = {"seeds": 2, "fid_trials": 3, "trials": 5}
+"""Dances per song and generator, FID draws and diversity trials of a run's selection."""
+FINAL_ROUND = {"seeds": 5, "fid_trials": 10, "trials": 10}
+"""The same for the final round among near-tied runs."""
 COLUMNS = ("fid", "beat_matching", "beat_matching_minus_chance", "diversity", "speed_p95_vs_data",
            "accel_p95_vs_data")
 
@@ -34,7 +42,8 @@ def _epoch_of(path: str | Path) -> int:
 
 
 def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, split: str | Path | None = None,
-                      validation: Sequence[str] = VALIDATION_SEQUENCES, seeds: int = 2,
+                      validation: Sequence[str] = VALIDATION_SEQUENCES, seeds: int = ROUND["seeds"],
+                      fid_trials: int = ROUND["fid_trials"], trials: int = ROUND["trials"],
                       classifier: str | Path | None = None) -> dict[str, dict]:
     """Validation figures of each checkpoint, ``{path: {metric: value}}`` pooled over styles, and of
     the validation songs' own dances under ``"ground truth"``."""
@@ -57,7 +66,7 @@ def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, 
         raise DataError(f"{cache}: none of the validation sequences {', '.join(validation)} is prepared")
     reference = [E.Dance("train", s.name, s.style, 0, E.sequence_positions(s), None) for s in train]
     classifier = load_style_classifier(classifier)
-    cfg = E.EvalConfig(n_seeds=seeds, n_fid_trials=3, n_trials=5)
+    cfg = E.EvalConfig(n_seeds=seeds, n_fid_trials=fid_trials, n_trials=trials)
     table: dict[str, dict] = {}
     with threadpool_limits(1):
         ev = E.evaluate(reference=reference, ground_truth={"gt": E.ground_truth_dances(val, "gt")}, generators={},
@@ -72,7 +81,8 @@ def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, 
                             test_sequences=val, classifier=classifier, cfg=cfg, log=lambda _msg: None)
         res = ev.results["g"]
         table[str(path)] = {k: float(res[k]["all"]) for k in COLUMNS if k in res and "all" in res[k]}
-        table[str(path)]["epoch"] = _epoch_of(path)
+        if "epochs" in gen.metadata:
+            table[str(path)]["epoch"] = int(gen.metadata["epochs"])
         print(f"  {path}: " + ", ".join(f"{k} {v:.3f}" for k, v in table[str(path)].items()), flush=True)
     return table
 
@@ -103,13 +113,43 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
     return out
 
 
+def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: str | Path,
+                split: str | Path | None = None, validation: Sequence[str] = VALIDATION_SEQUENCES,
+                classifier: str | Path | None = None) -> Path:
+    """Score near-tied checkpoints (of different runs) in the larger round; the lowest FID wins.
+
+    Writes ``out`` (JSON: rule, round sizes, chosen path, table) and returns the chosen path.
+    """
+    from mdot_live.errors import CheckpointError
+
+    missing = [str(p) for p in paths if not Path(p).is_file()]
+    if missing:
+        raise CheckpointError(f"no such checkpoint: {', '.join(missing)}")
+    table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier,
+                              **FINAL_ROUND)
+    best = min((p for p in table if p != "ground truth"), key=lambda p: table[p].get("fid", np.inf))
+    Path(out).write_text(json.dumps({"rule": RULE, "round": FINAL_ROUND, "validation_sequences": list(validation),
+                                     "chosen": str(best), "table": table}, indent=1))
+    print(f"final round: {best} (FID {table[best]['fid']:.1f}) of {len(paths)} -> {out}")
+    return Path(best)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.selection", description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", help="run folders holding epoch_NNNN.pt checkpoints")
+    parser.add_argument("paths", nargs="+", help="run folders holding epoch_NNNN.pt checkpoints (with --final: "
+                                                 "checkpoint files)")
+    parser.add_argument("--final", action="store_true",
+                        help="score the named checkpoint files in the larger final round instead")
+    parser.add_argument("--out", help="with --final: where to write the table (JSON)")
     parser.add_argument("--cache", help="prepared data (default: the user cache 'prepared')")
     parser.add_argument("--split", help="split YAML (default: configs/split.yaml)")
     args = parser.parse_args(argv)
-    for run in args.runs:
+    if args.final:
+        if not args.out:
+            parser.error("--final needs --out FILE.json")
+        final_round(args.paths, cache=args.cache, split=args.split, out=args.out)
+        return 0
+    for run in args.paths:
         select_run(run, cache=args.cache, split=args.split)
     return 0
 
