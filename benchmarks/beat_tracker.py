@@ -403,8 +403,10 @@ def main(argv: list[str] | None = None) -> int:
                 mm = madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=60.0))
                 dcpu["madmom online"] += time.process_time() - t0
                 drows["madmom online"].append(score_events(ref, mm))
-            short = [n.split(",")[0] if n in (dnames[0], "madmom online") else n.split(", ")[1].split(" ")[0] for n in dnames]
-            print(f"  {name:16s} " + "  ".join(f"{sh} {drows[n][-1]['F']:.2f}" for sh, n in zip(short, dnames)), flush=True)
+            short = [n.split(",")[0] if n in (dnames[0], "madmom online") else n.split(", ")[1].split(" ")[0]
+                     for n in dnames]
+            print(f"  {name:16s} " + "  ".join(f"{sh} {drows[n][-1]['F']:.2f}" for sh, n in zip(short, dnames)),
+                  flush=True)
         if songs:
             summarise(drows, dcpu, dur, "held-out dance songs vs level-fixed librosa beats (first 60 s)")
     if args.test_split:
