@@ -192,6 +192,9 @@ def main() -> None:
           f"{config.queue_lead_s * 1e3:.0f} ms ahead, {report.late_poses} a period late, longest wake-up delay "
           f"{report.stall_max_ms:.1f} ms"
           + (f"; simulator took {sinks[1].sent} poses, skipped {sinks[1].skipped}" if args.sim else ""))
+    for sink in sinks:
+        print(f"  {sink.name} clock process: {sink.due} ticks due, {sink.late_ticks} late wake-ups, {sink.dry_ticks} dry; "
+              f"hand-over jitter p50 {pct(sink.jitter_s * 1e3, 50):.3f} ms p99 {pct(sink.jitter_s * 1e3, 99):.3f} ms")
 
     truth = music.beat_times_s
     beats = [b for b in report.beats if b.pose_s is not None]

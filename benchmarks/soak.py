@@ -56,9 +56,9 @@ def descendants(pid: int) -> list[int]:
     return found
 
 
-def tree_rss_mb() -> tuple[float, float]:
-    """(this process, its descendants together) resident memory in MiB."""
-    return rss_mb(), sum(rss_mb(c) for c in descendants(os.getpid()))
+def tree_rss_mb(exclude: tuple = ()) -> tuple[float, float]:
+    """(this process, its descendants but ``exclude`` together) resident memory in MiB."""
+    return rss_mb(), sum(rss_mb(c) for c in descendants(os.getpid()) if c not in exclude)
 
 
 def main() -> None:
@@ -101,21 +101,21 @@ def main() -> None:
                        config=config, tracker=tracker)
     del music  # only the source's copy is needed from here
 
+    # Baseline in the same run: a bare clock process (null sink) fed half a second ahead by an idle
+    # control loop, started with the performance's: its late wake-ups are the machine's own.
+    bare = null_process().open()
+    bare_loop = ControlLoop(Scheduler(), [bare], rate_hz=args.rate, realtime_priority=args.realtime_priority,
+                            lead_s=0.5)
     samples: list[tuple[float, float, float]] = []  # (seconds, live process MiB, children MiB)
     done = threading.Event()
 
     def sample_memory() -> None:
         t0 = time.monotonic()
         while not done.wait(5.0):
-            samples.append((time.monotonic() - t0, *tree_rss_mb()))
+            samples.append((time.monotonic() - t0, *tree_rss_mb(exclude=(bare.pid, bare.clock_pid))))
 
     sampler = threading.Thread(target=sample_memory, daemon=True)
     sampler.start()
-    # Baseline in the same run: a bare clock process (null sink) fed half a second ahead by an idle
-    # control loop, started with the performance's: its late wake-ups are the machine's own.
-    bare = null_process().open()
-    bare_loop = ControlLoop(Scheduler(), [bare], rate_hz=args.rate, realtime_priority=args.realtime_priority,
-                            lead_s=0.5)
 
     def start_bare() -> None:
         while not perf.control.running and not done.is_set():
@@ -149,7 +149,7 @@ def main() -> None:
     print(f"live process: poses computed {perf.control.lead_s * 1e3:.0f} ms ahead; {report.late_poses} computed a "
           f"period or more after they were due; wake-ups a period or more late: {stalls.size}"
           + (f" (ms: {', '.join(f'{v:.1f}' for v in sorted(stalls)[-12:])})" if stalls.size else "")
-          + f"; longest {report.stall_max_ms:.1f} ms")
+          + f"; longest {max(report.stall_max_ms, stalls.max(initial=0.0)):.1f} ms")
     after = t >= 60.0
     for label, m in (("process tree", own + kids), ("live process", own), ("children", kids)):
         if not after.any():

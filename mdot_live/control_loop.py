@@ -190,11 +190,13 @@ class ControlLoop:
             self.error = exc
 
     def stop(self) -> None:
-        """Stop the thread (if running) and wait for it."""
+        """Stop the thread (if running) and wait for it; the clocked sinks play out their queues."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
+            for sink in self.clocked_sinks:
+                sink.stop_clock()
 
     @property
     def running(self) -> bool:

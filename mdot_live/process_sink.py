@@ -367,6 +367,13 @@ class ProcessSink:
         self._cstate[CLOCK] = 1
         self._cbell.release()
 
+    def stop_clock(self) -> None:
+        """Clocked: no more poses will be queued; the clock hands over the queued ones, on time, and
+        exits (ticks after the last queued pose are then not counted as dry)."""
+        if self.clocked and self._clock is not None:
+            self._cstate[CLOSING] = 1
+            self._cbell.release()
+
     def close(self) -> None:
         """Clocked: the clock hands over every queued pose, on time, and exits; then the sink's
         process sends the last pose, closes its sink and exits. Raises a child's error, if any.

@@ -216,3 +216,17 @@ def test_a_clocked_sinks_error_and_its_clocks_death_reach_the_parent(tmp_path):
     with pytest.raises(MdotError, match=r"simulator clock process \(pid \d+\) died \(exit code -9\)"):
         sink.send(ROT, TRANS, 1.0)
     assert read_log(tmp_path / "b")[-1] == {"event": "close"}  # the sink's process was closed too
+
+
+def test_ticks_after_the_control_loop_stopped_are_not_dry(tmp_path):
+    from mdot_live.control_loop import ControlLoop
+    from mdot_live.scheduler import Scheduler
+
+    sink = ProcessSink(ClockLogSink, {"log": str(tmp_path / "log")}, name="clocked sink", clocked=True)
+    with sink:
+        loop = ControlLoop(Scheduler(), [sink], rate_hz=50.0, lead_s=0.04)
+        loop.start(time.perf_counter())
+        time.sleep(0.5)
+        loop.stop()
+        time.sleep(0.5)  # the sink stays open a while (another sink closing first, say)
+    assert sink.dry_ticks == 0 and sink.due == sink.sent + sink.skipped + sink.late_ticks >= 20
