@@ -25,9 +25,9 @@ poses) that is a strict local minimum among its neighbours, within ``lock_window
 among the key poses that exist (all of the window's key poses have arrived), and in and around it
 the phase where the interpolated motion is slowest as the evaluation measures speed (central
 differences over +-``accent_span_s``, sampled every 0.01 beat). (The interval's midpoint refined by
-a parabola through the neighbouring intervals' speeds put the evaluation's minima 41 ms late on
-the demo waltz: the speed within a slerped key interval is not constant, and a slow stretch
-often ends in a sudden acceleration.) The phase goal for that beat becomes the
+a parabola through the neighbouring intervals' speeds put the evaluation's minima 20 to 46 ms
+late, ``benchmarks/accent_timing.py``: the speed within a slerped key interval is not constant,
+and a slow stretch often ends in a sudden acceleration.) The phase goal for that beat becomes the
 accent's phase, so the slowest instant of the motion (a dance beat in the paper's sense, section
 5.6) lands on the music beat. When no reachable accent is known the previous beat's offset is
 kept (dancers accent consistently). Causality limits it: an accent later than the beat can only be

@@ -150,3 +150,35 @@ def test_before_any_beat_the_idle_stance_is_emitted():
     np.testing.assert_allclose(p.rotations, rot, atol=1e-6)
     np.testing.assert_allclose(p.root_translation, trans)
     assert p.dance_weight == 0.0
+
+
+def test_beat_lock_lands_the_played_motions_speed_minimum_on_the_beat():
+    """A dancer who decelerates slowly into the accent and then accelerates at once (the shipped
+    model's habit): the slowest instant of the played motion, as the evaluation measures it, lands
+    on the beat (the slowest key interval's midpoint refined by a parabola missed it by 40 ms)."""
+    period = 0.6
+    beats = 1.0 + period * np.arange(24)
+
+    def sawtooth_beat(j, accent=0.0):
+        u = (np.arange(POSES_PER_BEAT) / POSES_PER_BEAT - accent) % 1.0
+        # angular speed falls from 3 to 0.6 rad per beat over 0.7 beat, then jumps to 3 again
+        speed = np.where(u < 0.7, 3.0 - 2.4 * u / 0.7, 3.0)
+        angle = np.cumsum(np.r_[0.0, speed[:-1]]) / POSES_PER_BEAT + 1.9 * j
+        aa = np.zeros((POSES_PER_BEAT, 24, 3))
+        aa[:, JOINT_INDEX["left_shoulder"], 2] = np.sin(angle)
+        aa[:, JOINT_INDEX["right_elbow"], 1] = 0.5 * np.cos(angle)
+        trans = np.tile([0.0, 0.9, 0.0], (POSES_PER_BEAT, 1))
+        return R.axis_angle_to_matrix(aa).astype(np.float32), trans.astype(np.float32)
+
+    s, poses, ev = Scheduler(beat_lock=True), [], 0
+    for t in np.arange(int(15.0 * RATE_HZ)) / RATE_HZ:
+        while ev < len(beats) and beats[ev] - 0.2 <= t:
+            rot, trans = sawtooth_beat(ev, accent=-0.3)  # the slowest instant 0.4 beat after key pose 0
+            s.push(beat_time_s=beats[ev], interval_s=period, rotations=rot, root_translation=trans, now_s=t)
+            ev += 1
+        poses.append(s.pose_at(t))
+    db = dance_beats(joint_positions(as_motion(poses)))
+    ref = beats[(beats > 4.0) & (beats < 13.0)]
+    d = db[None, :] - ref[:, None]
+    offsets = d[np.arange(len(ref)), np.abs(d).argmin(axis=1)]
+    assert abs(np.median(offsets)) <= 0.02, np.median(offsets)
