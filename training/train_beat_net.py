@@ -194,7 +194,7 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[flo
 def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: bool = True) -> None:
     """Bring dance songs that librosa tracked at twice (or half) their style's tempo to that level.
 
-    As data preparation does for the generator (``training.prepare._fix_beat_level``): per style,
+    As data preparation does for the generator (``mdot_live.beat_level.fix_beat_level``): per style,
     the median over its songs of the median beat interval in the danced span is the reference; librosa counts several
     waltzes at eighth notes, and training on those labels taught the network eighth-note beats in
     some waltzes and quarter notes in the others. Intervals are measured in each item's danced
@@ -202,7 +202,7 @@ def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: 
     marked ``source = "dance_off_level"`` and not trained on. Changes the items in place.
     """
     from training.dataset import style_of
-    from training.prepare import _fix_beat_level
+    from mdot_live.beat_level import fix_beat_level
 
     span = {it["name"]: it["span_s"] for it in items}
     ibi = {}
@@ -217,9 +217,9 @@ def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: 
     for it in items:
         if it["name"] not in ibi:
             continue
-        beats, fix = _fix_beat_level(it["beats_s"], start_s=span[it["name"]][0], end_s=span[it["name"]][1],
-                                     hint_s=hint[style_of(it["name"])], onset=it["frames"][:, config.onset_column],
-                                     onset_fps=config.fps)
+        beats, fix = fix_beat_level(it["beats_s"], start_s=span[it["name"]][0], end_s=span[it["name"]][1],
+                                    hint_s=hint[style_of(it["name"])], onset=it["frames"][:, config.onset_column],
+                                    onset_fps=config.fps)
         if fix is not None:
             it["beats_s"] = beats
             if verbose:
