@@ -12,7 +12,7 @@ reference beat.
 
 Reference beats, the same for every method: for a dataset song, librosa's offline beats (as the
 evaluation uses) brought to the style's beat level as the data preparation does
-(``training.prepare._fix_beat_level`` with the style's median beat interval from the prepared
+(``mdot_live.beat_level.fix_beat_level`` with the style's median beat interval from the prepared
 cache's ``report.json``: two test waltzes are tracked at the eighth note); offline generation gets
 those beats. For the demo music, its true beats. Two more live columns feed the live path the
 reference beats instead of the online tracker's (announced as early as the tracker would), to
@@ -123,13 +123,13 @@ def style_beat_intervals(report_path: Path) -> dict[str, float]:
 
 def reference_beats(path: Path, y: np.ndarray, sr: int, gen, hint_s: float) -> tuple[np.ndarray, str]:
     """librosa's offline beats of a song at its style's level; (beats, what the level fix did)."""
+    from mdot_live.beat_level import fix_beat_level
     from mdot_live.features import extract_features, offline_beats
-    from training.prepare import _fix_beat_level
 
     beats = offline_beats(path=path)
     frames, _ = extract_features(y=y, sr=sr, config=gen.feature_config)
-    fixed, fix = _fix_beat_level(beats, start_s=0.0, end_s=len(y) / sr, hint_s=hint_s,
-                                 onset=frames[:, gen.feature_config.onset_column], onset_fps=gen.feature_config.fps)
+    fixed, fix = fix_beat_level(beats, start_s=0.0, end_s=len(y) / sr, hint_s=hint_s,
+                                onset=frames[:, gen.feature_config.onset_column], onset_fps=gen.feature_config.fps)
     note = "level as tracked" if fix is None else f"{fix['action']} (tracked interval {fix['from_interval_s']:.3f} s)"
     return fixed, note
 

@@ -16,7 +16,7 @@ sequences on a re-run), ``feature_config`` and ``report`` (JSON strings).
 
 Beat levels: songs come first; each style's median (over its songs) of the tracked median beat
 interval then serves as a reference. A song tracked at twice or half that tempo is prepared again
-with its beats brought to the style's level (:func:`_fix_beat_level`); motion-only folders, which
+with its beats brought to the style's level (:func:`mdot_live.beat_level.fix_beat_level`); motion-only folders, which
 get no music, take it as the tempo prior of their own beats (librosa's tracker on the inverted
 mean joint speed), so they still split into comparable beat segments for the OT term.
 """
@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mdot_live.beat_level import fix_beat_level as _fix_beat_level  # noqa: F401 (also used by benchmarks)
+from mdot_live.beat_level import fix_beat_level
 from mdot_live.errors import AudioError, DataError, MdotError
 from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats
 from mdot_live.paths import cache_dir as default_cache_dir
@@ -176,7 +176,7 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: Feat
 
     ``beat_interval_hint_s`` is the style's median beat interval: a motion-only sequence's own
     beats take it as their tempo prior; a song tracked at twice or half that tempo is brought to it
-    (:func:`_fix_beat_level`).
+    (:func:`mdot_live.beat_level.fix_beat_level`).
 
     Raises
     ------
@@ -206,9 +206,9 @@ def prepare_sequence(seq: TangSequence, *, timing: str = "retimed", config: Feat
         frames, _ = extract_features(y=y, sr=config.sr, config=config)
         song_beats = offline_beats(y=y, sr=config.sr)
         if beat_interval_hint_s:
-            song_beats, fix = _fix_beat_level(song_beats, start_s=start_s, end_s=raw_end_s,
-                                              hint_s=beat_interval_hint_s, onset=frames[:, config.onset_column],
-                                              onset_fps=feature_fps)
+            song_beats, fix = fix_beat_level(song_beats, start_s=start_s, end_s=raw_end_s,
+                                             hint_s=beat_interval_hint_s, onset=frames[:, config.onset_column],
+                                             onset_fps=feature_fps)
             report["beat_level_fix"] = fix
         raw_beats = song_beats[(song_beats >= start_s) & (song_beats <= raw_end_s)] - start_s
         before = _beats_report(fit.positions_m, raw_beats)
