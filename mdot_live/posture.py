@@ -2,9 +2,10 @@
 
 The generator integrates residual updates of the root's rotation and height, and it was trained on
 2-beat windows that start from real poses, so over a whole song both drift: the pelvis height
-random-walks (the figure floated 0.8 m above the floor in a 30 s demo) and about 3 % of the frames
-of the shipped model leaned more than 72 degrees from upright, some upside down, where the data
-never leans more than 69 (docs/training.md, "Posture"). After each generated beat,
+random-walks (the figure floated 0.8 m above the floor in a 30 s demo) and about 3 % of the
+frames of the model shipped before this fix leaned more than 72 degrees from upright, some upside
+down, where the data never leans more than 69 (docs/training.md, "Fourth round"). After each
+generated beat,
 :func:`stabilise_beat`
 
 1. turns each pose that leans further than its style's tilt range (the 99th percentile of the
@@ -29,7 +30,7 @@ from mdot_live.skeleton import JOINT_INDEX, forward_kinematics
 __all__ = ["DEFAULT_GROUNDING", "StylePosture", "foot_height_m", "root_tilt_deg", "stabilise_beat"]
 
 DEFAULT_GROUNDING = 0.25
-"""Share of a beat's floor offset corrected per beat (0: off); chosen in docs/training.md, "Posture"."""
+"""Share of a beat's floor offset corrected per beat (0: off); chosen in docs/training.md, "Fourth round"."""
 
 _FEET = [JOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 _UP = np.array([0.0, 1.0, 0.0])
