@@ -122,9 +122,8 @@ def test_perform_with_the_shipped_checkpoint_drives_the_simulator(song, tmp_path
     assert np.isfinite(motion.rotations).all()
 
 
-def test_perform_in_real_time_drives_the_simulator_in_its_own_process(fake_generator, tmp_path, capsys, monkeypatch):
-    """Paced demo music: the simulator runs in a child process on its own clock and takes (nearly)
-    every pose."""
+def _record_process_sinks(monkeypatch) -> list:
+    """A list that collects every ProcessSink the command makes."""
     from mdot_live import process_sink
 
     made = []
@@ -135,6 +134,13 @@ def test_perform_in_real_time_drives_the_simulator_in_its_own_process(fake_gener
         made.append(self)
 
     monkeypatch.setattr(process_sink.ProcessSink, "__init__", spy)
+    return made
+
+
+def test_perform_in_real_time_drives_the_simulator_in_its_own_process(fake_generator, tmp_path, capsys, monkeypatch):
+    """Paced demo music: the simulator runs in a child process on its own clock and takes (nearly)
+    every pose."""
+    made = _record_process_sinks(monkeypatch)
     monkeypatch.setitem(sys.modules, "sounddevice", None)  # no music played out loud
     rec = tmp_path / "rt.npz"
     assert main(["perform", "--duration-s", "2", "--record", str(rec), "--no-video", "--quiet",
@@ -152,16 +158,7 @@ def test_perform_in_real_time_drives_the_robot_from_its_own_process(fake_generat
     the robot sink runs in a child process on its own clock, opened, fed every tick and closed."""
     import subprocess
 
-    from mdot_live import process_sink
-
-    made = []
-    real = process_sink.ProcessSink.__init__
-
-    def spy(self, *a, **k):
-        real(self, *a, **k)
-        made.append(self)
-
-    monkeypatch.setattr(process_sink.ProcessSink, "__init__", spy)
+    made = _record_process_sinks(monkeypatch)
     monkeypatch.setitem(sys.modules, "sounddevice", None)
     bus = subprocess.Popen([sys.executable, "-m", "mdot_live.cli", "sim-bus", "--profile", "op3", "--seconds", "60"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

@@ -41,6 +41,11 @@ def _epoch_of(path: str | Path) -> int:
     return int(Path(path).stem.split("_")[-1])
 
 
+def _lowest_fid(table: dict[str, dict]) -> str:
+    """The checkpoint of a :func:`score_checkpoints` table with the lowest validation FID (the rule)."""
+    return min((p for p in table if p != "ground truth"), key=lambda p: table[p].get("fid", np.inf))
+
+
 def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, split: str | Path | None = None,
                       validation: Sequence[str] = VALIDATION_SEQUENCES, seeds: int = ROUND["seeds"],
                       fid_trials: int = ROUND["fid_trials"], trials: int = ROUND["trials"],
@@ -99,7 +104,7 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
         raise CheckpointError(f"{run_dir}: no epoch_NNNN.pt checkpoints to select from")
     t0 = time.time()
     table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
-    best = min((p for p in table if p != "ground truth"), key=lambda p: table[p].get("fid", np.inf))
+    best = _lowest_fid(table)
     ckpt = load_checkpoint(best)
     ckpt.training_state = None
     ckpt.metadata = {**ckpt.metadata, "selection": {
@@ -127,7 +132,7 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
         raise CheckpointError(f"no such checkpoint: {', '.join(missing)}")
     table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier,
                               **FINAL_ROUND)
-    best = min((p for p in table if p != "ground truth"), key=lambda p: table[p].get("fid", np.inf))
+    best = _lowest_fid(table)
     Path(out).write_text(json.dumps({"rule": RULE, "round": FINAL_ROUND, "validation_sequences": list(validation),
                                      "chosen": str(best), "table": table}, indent=1))
     print(f"final round: {best} (FID {table[best]['fid']:.1f}) of {len(paths)} -> {out}")
