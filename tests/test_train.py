@@ -268,3 +268,26 @@ def test_ema_export_averages_the_weights_and_resumes_exactly(tmp_path):
         torch.testing.assert_close(v, raw[k], rtol=0, atol=0)
     with pytest.raises(ConfigError, match="ema_decay"):
         Trainer(tiny_config(tmp_path / "d", ema_decay=1.0), build_window_data(segs, beats_per_sample=2, context_beats=3))
+
+
+def test_loss_balance_measures_both_terms_without_training(tmp_path):
+    from training.loss_balance import gradient_balance
+
+    cfg = tiny_config(tmp_path, batch_size=8, gw_weight=7.0)
+    trainer = Trainer(cfg, build_window_data(_segments(), beats_per_sample=2, context_beats=3))
+    before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    rows = gradient_balance(trainer, batches=2)
+    assert len(rows) == 2
+    for r in rows:
+        assert r["grad_ot"] > 0 and r["grad_gw"] > 0 and np.isfinite(r["ratio"])
+        assert r["ratio"] == pytest.approx(r["grad_gw"] / r["grad_ot"])
+        assert -1.0 <= r["cosine"] <= 1.0
+    for k, v in trainer.model.state_dict().items():  # measured, not trained
+        torch.testing.assert_close(v, before[k], rtol=0, atol=0)
+    assert trainer.cfg.gw_weight == 7.0 and trainer.step == 0
+    for batch, _ in zip(trainer._batches(0), range(2)):  # step 0 is the embedding's; step 1 the generator's
+        trainer.train_step(*batch)  # the optimiser steps again afterwards
+    assert any(not torch.equal(v, before[k]) for k, v in trainer.model.state_dict().items())
+    with pytest.raises(ValueError, match="no GW"):
+        gradient_balance(Trainer(tiny_config(tmp_path, method="lstm_l2"),
+                                 build_window_data(_segments(), beats_per_sample=2, context_beats=3)))

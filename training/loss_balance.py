@@ -13,47 +13,47 @@ their ratio and cosine, i.e. the GW weight that would give the two equal pull.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
-
 import numpy as np
 import torch
 
 
-def gradient_balance(config: str | Path, checkpoint: str | Path, *, cache: str | Path | None = None,
-                     batches: int = 3, epoch: int = 0) -> list[dict[str, float]]:
+def gradient_balance(trainer, *, batches: int = 3, epoch: int = 0) -> list[dict[str, float]]:
     """Per batch: OT and GW values and the norms of their generator gradients (GW at weight 1).
 
-    The optimiser steps are disabled, so the checkpoint's weights are the same for every batch.
+    ``trainer`` is a :class:`training.train.Trainer` of an MDOT-Net run (with GW). Nothing is
+    updated: the optimiser step is skipped, and the config's ``gw_weight`` is restored afterwards.
     """
-    from training.train import Trainer, build_window_data, load_segments, load_train_config
-
-    cfg = load_train_config(config, cache=cache)
-    if not cfg.uses_gw:
-        raise SystemExit(f"{config}: method {cfg.method!r} has no GW term")
-    data = build_window_data(load_segments(cfg), beats_per_sample=cfg.beats_per_sample,
-                             context_beats=cfg.context_beats)
-    trainer = Trainer(cfg, data)
-    trainer.restore(checkpoint)
-    trainer.gen_opt.step = lambda *a, **k: None  # measure only: no update between the two passes
+    if not trainer.cfg.uses_gw:
+        raise ValueError(f"method {trainer.cfg.method!r} has no GW term")
+    weight, step = trainer.cfg.gw_weight, trainer.step
+    own_step = trainer.gen_opt.__dict__.get("step")  # an instance attribute, if torch set one
+    trainer.gen_opt.step = lambda *a, **k: None
 
     def flat_grad() -> torch.Tensor:
         return torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).flatten()
                           for p in trainer.model.parameters()])
 
     rows = []
-    for i, (gen_b, real_b, noise) in enumerate(trainer._batches(epoch)):
-        if i >= batches:
-            break
-        trainer.step = 1  # a generator (theta) step, not the embedding's ascent
-        trainer.cfg.gw_weight = 0.0
-        ot_only = trainer._mdot_step(gen_b, real_b, noise)
-        g_ot = flat_grad().clone()
-        trainer.cfg.gw_weight = 1.0
-        both = trainer._mdot_step(gen_b, real_b, noise)
-        g_gw = flat_grad() - g_ot  # the loss is linear in the weight
-        rows.append({"ot": ot_only.ot, "gw": both.gw, "grad_ot": float(g_ot.norm()), "grad_gw": float(g_gw.norm()),
-                     "ratio": float(g_gw.norm() / g_ot.norm()),
-                     "cosine": float(torch.nn.functional.cosine_similarity(g_ot, g_gw, dim=0))})
+    try:
+        for i, (gen_b, real_b, noise) in enumerate(trainer._batches(epoch)):
+            if i >= batches:
+                break
+            trainer.step = 1  # a generator (theta) step, not the embedding's ascent
+            trainer.cfg.gw_weight = 0.0
+            ot_only = trainer._mdot_step(gen_b, real_b, noise)
+            g_ot = flat_grad().clone()
+            trainer.cfg.gw_weight = 1.0
+            both = trainer._mdot_step(gen_b, real_b, noise)
+            g_gw = flat_grad() - g_ot  # the loss is linear in the weight
+            rows.append({"ot": ot_only.ot, "gw": both.gw, "grad_ot": float(g_ot.norm()),
+                         "grad_gw": float(g_gw.norm()), "ratio": float(g_gw.norm() / g_ot.norm()),
+                         "cosine": float(torch.nn.functional.cosine_similarity(g_ot, g_gw, dim=0))})
+    finally:
+        trainer.cfg.gw_weight, trainer.step = weight, step
+        if own_step is None:
+            del trainer.gen_opt.step  # back to the class's method
+        else:
+            trainer.gen_opt.step = own_step
     return rows
 
 
@@ -65,7 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batches", type=int, default=3)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    rows = gradient_balance(args.config, args.checkpoint, cache=args.cache, batches=args.batches)
+    from training.train import Trainer, build_window_data, load_segments, load_train_config
+
+    cfg = load_train_config(args.config, cache=args.cache)
+    data = build_window_data(load_segments(cfg), beats_per_sample=cfg.beats_per_sample,
+                             context_beats=cfg.context_beats)
+    trainer = Trainer(cfg, data)
+    trainer.restore(args.checkpoint)
+    rows = gradient_balance(trainer, batches=args.batches)
     print("batch | OT | GW | |grad OT| | |grad GW| (weight 1) | ratio | cosine")
     for i, r in enumerate(rows):
         print(f"{i} | {r['ot']:.1f} | {r['gw']:.3f} | {r['grad_ot']:.4g} | {r['grad_gw']:.4g} | {r['ratio']:.3g} | "
