@@ -28,7 +28,8 @@ from mdot_live.motion import Motion
 from mdot_live.paths import ASSET_DIR
 from mdot_live.posture import DEFAULT_GROUNDING, StylePosture, stabilise_beat
 
-__all__ = ["DEFAULT_CHECKPOINT", "GeneratedBeat", "GeneratorState", "Generator", "dance_to_audio", "retime_beats"]
+__all__ = ["DEFAULT_CHECKPOINT", "GeneratedBeat", "GeneratorState", "Generator", "dance_to_audio", "dance_to_beats",
+           "retime_beats"]
 
 log = logging.getLogger(__name__)
 
@@ -252,14 +253,65 @@ def retime_beats(rotations: np.ndarray, root_translation: np.ndarray, beat_times
     return out_r.astype(np.float32), out_t.astype(np.float32)
 
 
+def dance_to_beats(frames: np.ndarray, beats_s: np.ndarray, *, generator: Generator, style: str, seed: int = 0,
+                   fps: float = 25.0, beat_lock: bool = True) -> Motion:
+    """A dance over known beats from a whole song's feature frames, timed as live or retimed plainly.
+
+    With ``beat_lock`` (``mdot generate``'s default) the key poses of :meth:`Generator.generate_beats`
+    are played through the live path's :class:`~mdot_live.scheduler.Scheduler` and its beat lock
+    (:func:`mdot_live.scheduler.schedule_offline`: each beat reaching it as early as a live
+    performance's tracker announcement does), so offline and live dances are warped alike;
+    without, :meth:`Generator.generate`'s slerp retiming (key pose 0 of each beat on the beat).
+
+    Parameters
+    ----------
+    frames : np.ndarray, shape (T, dim)
+        :func:`mdot_live.features.extract_features` of the song.
+    beats_s : np.ndarray, shape (n,)
+        Increasing beat times, seconds (at least two).
+    generator, style, seed, fps, beat_lock
+
+    Returns
+    -------
+    Motion
+        From time 0 to the last key pose, at ``fps``; ``meta["beat_lock"]`` says which timing.
+    """
+    from mdot_live.features import beat_features
+    from mdot_live.scheduler import schedule_offline
+    from mdot_live.stream import PerformanceConfig
+
+    beats = np.asarray(beats_s, dtype=np.float64).reshape(-1)
+    cfg = generator.feature_config
+    segments = beat_features(frames, feature_fps=cfg.fps, beat_times_s=beats, frames_per_beat=generator.frames_per_beat)
+    durations = np.diff(beats)
+    if not beat_lock:
+        motion = generator.generate(segments, durations, style, seed, start_s=float(beats[0]), fps=fps)
+    else:
+        rot, trans = generator.generate_beats(segments, durations, style, seed)
+        start_rot, start_trans = generator.seed_poses[style]
+        k = int(np.random.default_rng(int(seed)).integers(start_rot.shape[0]))  # as Generator.generate
+        last_key_s = beats[-2] + durations[-1] * (generator.frames_per_beat - 1) / generator.frames_per_beat
+        live = PerformanceConfig()
+        out_r, out_t = schedule_offline(
+            rot, trans, beats, fps=fps, n_frames=int(np.floor(last_key_s * fps)) + 1,
+            announce_lead_s=live.lead_s - live.queue_lead_s, control_rate_hz=live.control_rate_hz,
+            idle_rotations=start_rot[k].numpy(), idle_root_translation=start_trans[k].numpy())
+        motion = Motion(out_r, out_t, fps, meta={"style": style, "seed": int(seed), "checkpoint": generator.source})
+    motion.meta["beat_lock"] = bool(beat_lock)
+    return motion
+
+
 def dance_to_audio(audio_path: str | Path, *, generator: Generator, style: str, seed: int = 0,
-                   fps: float = 25.0, beats_s: np.ndarray | None = None) -> tuple[Motion, np.ndarray]:
+                   fps: float = 25.0, beats_s: np.ndarray | None = None,
+                   beat_lock: bool = True) -> tuple[Motion, np.ndarray]:
     """Generate a dance for a song file (mp3, wav, flac, ...) offline.
 
     The features are :func:`mdot_live.features.extract_features` of the whole song and, unless
     ``beats_s`` is given, the beats librosa's offline tracker (:func:`mdot_live.features.offline_beats`)
     brought to the style's beat level (:func:`mdot_live.beat_level.fix_beat_level`), as in training;
-    ``motion.meta["beat_level_fix"]`` says what that did.
+    ``motion.meta["beat_level_fix"]`` says what that did. The dance is timed by
+    :func:`dance_to_beats`: with ``beat_lock`` as a live performance is (the live scheduler and its
+    beat lock), without by plain slerp retiming.
 
     Returns
     -------
@@ -275,7 +327,7 @@ def dance_to_audio(audio_path: str | Path, *, generator: Generator, style: str, 
         When the song has fewer than two beats.
     """
     from mdot_live.beat_level import fix_beat_level
-    from mdot_live.features import beat_features, extract_features, load_audio, offline_beats
+    from mdot_live.features import extract_features, load_audio, offline_beats
 
     cfg = generator.feature_config
     y = load_audio(audio_path, sr=cfg.sr)
@@ -295,8 +347,7 @@ def dance_to_audio(audio_path: str | Path, *, generator: Generator, style: str, 
                                         onset=frames[:, cfg.onset_column], onset_fps=cfg.fps)
     if len(beats) < 2:
         raise DataError(f"{audio_path}: found {len(beats)} beat(s); a dance needs at least two")
-    segments = beat_features(frames, feature_fps=cfg.fps, beat_times_s=beats, frames_per_beat=generator.frames_per_beat)
-    motion = generator.generate(segments, np.diff(beats), style, seed, start_s=float(beats[0]), fps=fps)
+    motion = dance_to_beats(frames, beats, generator=generator, style=style, seed=seed, fps=fps, beat_lock=beat_lock)
     motion.meta["audio"] = str(audio_path)
     motion.meta["beat_level_fix"] = fix
     return motion, beats

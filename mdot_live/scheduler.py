@@ -45,7 +45,7 @@ import numpy as np
 from mdot_live import rotations as R
 from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
 
-__all__ = ["POSES_PER_BEAT", "Scheduler", "ScheduledPose", "idle_pose"]
+__all__ = ["POSES_PER_BEAT", "Scheduler", "ScheduledPose", "idle_pose", "schedule_offline"]
 
 POSES_PER_BEAT = 10
 
@@ -404,3 +404,61 @@ class Scheduler:
         return ScheduledPose(time_s=float(t), rotations=np.asarray(rot, dtype=np.float32),
                              root_translation=np.asarray(trans, dtype=np.float32), phase=float(self.phase),
                              dance_weight=float(w))
+
+
+def schedule_offline(rotations: np.ndarray, root_translation: np.ndarray, beat_times_s: np.ndarray, *,
+                     fps: float, n_frames: int, announce_lead_s: float, control_rate_hz: float = 50.0,
+                     beat_lock: bool = True, idle_rotations: np.ndarray | None = None,
+                     idle_root_translation=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Play known beats' key poses through a :class:`Scheduler` as the live path does, at ``fps``.
+
+    The scheduler is stepped at a multiple of ``fps`` of at least ``control_rate_hz`` (the live
+    control rate: 50 Hz gives 2 steps per 25 fps frame) and every beat's key poses are pushed when
+    playback is ``announce_lead_s`` before the beat (live: the tracker's announcement lead less the
+    control loop's queue lead), so the offline dance is warped (and, with ``beat_lock``, locked) as
+    a live performance fed the same beats is.
+
+    Parameters
+    ----------
+    rotations : np.ndarray, shape (N, 10, 24, 3, 3)
+    root_translation : np.ndarray, shape (N, 10, 3), metres
+    beat_times_s : np.ndarray, shape (N + 1,)
+        Segment ``i`` spans ``[beat_times_s[i], beat_times_s[i + 1])``.
+    fps : float
+        Output frame rate; frame ``f`` is the pose at ``f / fps`` s.
+    n_frames : int
+    announce_lead_s : float
+        How long before its beat each segment reaches the scheduler, seconds.
+    control_rate_hz : float
+    beat_lock : bool
+    idle_rotations, idle_root_translation
+        The stance before the first beat (the generator's start pose).
+
+    Returns
+    -------
+    rotations (n_frames, 24, 3, 3), root_translation (n_frames, 3), float32
+    """
+    rotations = np.asarray(rotations)
+    beats = np.asarray(beat_times_s, dtype=np.float64).reshape(-1)
+    n = rotations.shape[0]
+    if beats.shape != (n + 1,) or root_translation.shape[:1] != (n,):
+        raise ValueError(f"{n} segments need {n + 1} beat times and {n} root translation rows, got "
+                         f"{beats.shape} and {root_translation.shape}")
+    if not (fps > 0 and control_rate_hz > 0 and n_frames >= 0):
+        raise ValueError(f"bad frame rate {fps}, control rate {control_rate_hz} or frame count {n_frames}")
+    sched = Scheduler(beat_lock=beat_lock, idle_rotations=idle_rotations,
+                      idle_root_translation=idle_root_translation)
+    sub = max(1, int(np.ceil(control_rate_hz / fps - 1e-9)))
+    out_r = np.zeros((n_frames, NUM_JOINTS, 3, 3), np.float32)
+    out_t = np.zeros((n_frames, 3), np.float32)
+    j = 0
+    for k in range((n_frames - 1) * sub + 1 if n_frames else 0):
+        t = k / (fps * sub)
+        while j < n and beats[j] - announce_lead_s <= t + 1e-9:
+            sched.push(beat_time_s=float(beats[j]), interval_s=float(beats[j + 1] - beats[j]),
+                       rotations=rotations[j], root_translation=root_translation[j], now_s=t)
+            j += 1
+        pose = sched.pose_at(t)
+        if k % sub == 0:
+            out_r[k // sub], out_t[k // sub] = pose.rotations, pose.root_translation
+    return out_r, out_t

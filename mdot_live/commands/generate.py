@@ -12,7 +12,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "generate", help="generate a dance for a song file (npz, bvh or mp4)",
         description="Generate a dance for any song (mp3/wav/flac) with MDOT-Net: offline beats and features of "
-                    "the whole song, one generator step per beat. Without --checkpoint the shipped one is used.")
+                    "the whole song, one generator step per beat, timed by the live performance's scheduler with "
+                    "its beat lock (each beat's kinematic accent on the beat) unless --no-beat-lock. Without "
+                    "--checkpoint the shipped one is used.")
     p.add_argument("--audio", required=True, type=Path, help="song file")
     p.add_argument("--style", default="waltz", help="waltz, tango, cha-cha or rumba (default waltz)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
@@ -20,6 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--beats", type=Path, default=None,
                    help="beat times to dance to, one per line (e.g. from `mdot beats --out`); default: librosa's "
                         "offline beats brought to the style's beat level")
+    p.add_argument("--no-beat-lock", action="store_true",
+                   help="plain slerp retiming (key pose 0 of each beat on the beat) instead of the live scheduler's "
+                        "beat lock")
     p.add_argument("--out", required=True, type=Path, help="output file: .npz (AIST++ keys), .bvh or .mp4")
     p.set_defaults(func=run)
 
@@ -41,13 +46,14 @@ def run(args) -> int:
         from mdot_live.beat_level import read_beat_times
 
         given = read_beat_times(args.beats)
-    motion, beats = dance_to_audio(args.audio, generator=gen, style=args.style, seed=args.seed, beats_s=given)
+    motion, beats = dance_to_audio(args.audio, generator=gen, style=args.style, seed=args.seed, beats_s=given,
+                                  beat_lock=not args.no_beat_lock)
     write_motion(args.out, motion, audio=args.audio, offsets=gen.rest_offsets)
     fix = motion.meta.get("beat_level_fix")
     level = (f"beats {fix['action']} from a {fix['from_interval_s']:.2f} s interval" if isinstance(fix, dict)
              else fix or "beats at the style's level")
     print(f"{args.out}: {motion.num_frames} frames ({motion.duration_s:.1f} s, {len(beats)} beats, "
-          f"style {args.style}, seed {args.seed}; {level})")
+          f"style {args.style}, seed {args.seed}; {level}; beat lock {'off' if args.no_beat_lock else 'on'})")
     return 0
 
 
