@@ -16,6 +16,16 @@ Honesty:
 - ``--tune`` chooses the filter settings (coordinate search over a small grid, mean F) on one
   fold's excerpts and scores the other fold's with them ("cross-validated settings"); it also
   reports the choice on all 40 excerpts, which is in-sample.
+- ``--candidate JSON`` adds rows with other filter settings (a pre-registered candidate default) on
+  every set, scored with the same activations in the same run.
+- ``--cross`` feeds madmom's activation (100 fps, max of the two frames ending in each of ours) to
+  our filter and ours to madmom's online DBN (``fps=50``): which half of a tracker is at fault.
+- ``--levels`` prints, per dance song, the F-measure against the reference at twice and half its
+  rate and against the off-beats, so a metrical-level or phase error shows as such.
+- ``--style-prior`` (product setting) scores the dance songs with a tempo prior at the style's
+  beat interval, the median over the *trained-on* songs of that style (never the scored song's
+  own): once with ``tempo_prior_bpm`` alone and once with :func:`style_tracker_settings`; madmom
+  gets no prior, so these rows are not part of the comparison with it.
 - madmom runs as its ``DBNBeatTracker online`` program does: frames that end at the current
   sample (``origin='online'``), 100 fps, forward DBN fed one activation at a time; a beat is
   reported (and could be acted on) at the frame it is detected in. ``--madmom-centred`` adds the
@@ -26,7 +36,8 @@ Usage::
     python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--test-split]
                                       [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3]
                                       [--tags "" flux] [--compare-tags]
-                                      [--madmom-centred] [--no-gtzan]
+                                      [--madmom-centred] [--no-gtzan] [--candidate JSON] [--cross]
+                                      [--levels] [--style-prior]
 """
 
 from __future__ import annotations
@@ -45,7 +56,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from mdot_live.beats import (  # noqa: E402
-    N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble, OnlineBeatTracker, madmom_online_beats)
+    N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble, OnlineBeatTracker, _import_madmom, madmom_online_beats,
+    style_tracker_settings)
+from mdot_live.beats import BeatEvent  # noqa: E402
 from mdot_live.features import FeatureConfig, StreamingFeatures, load_audio, offline_beats  # noqa: E402
 from mdot_live.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 
@@ -131,6 +144,69 @@ def madmom_beats(y44: np.ndarray, *, centred: bool = False) -> list:
     if centred:
         return madmom_online_beats(y=y44, sr=44100, origin="offline")
     return madmom_online_beats(y=y44, sr=44100)
+
+
+def madmom_activation(y44: np.ndarray) -> np.ndarray:
+    """madmom's online beat activation (8 LSTMs, causal frames, 100 fps) of 44.1 kHz audio."""
+    madmom = _import_madmom()
+    from madmom.features.beats import RNNBeatProcessor
+
+    signal = madmom.audio.signal.Signal(np.asarray(y44, dtype=np.float32), sample_rate=44100)
+    return np.asarray(RNNBeatProcessor(online=True, origin="online")(signal), dtype=np.float64)
+
+
+def madmom_to_our_frames(act100: np.ndarray, n_frames: int) -> np.ndarray:
+    """madmom's 100 fps activation on our 50 fps frames: the max of the two frames ending in each of ours.
+
+    madmom's frame ``i`` ends at ``i / 100`` s, ours ``k`` at ``(k + 1) / 50`` s: ours takes 2k+1, 2k+2.
+    """
+    a = np.concatenate([act100, np.zeros(2 * n_frames + 2)])
+    return np.maximum(a[1 : 2 * n_frames : 2], a[2 : 2 * n_frames + 1 : 2])
+
+
+def madmom_dbn_times(act: np.ndarray, fps: float, stamp_offset_s: float = 0.0) -> list:
+    """madmom's online DBN (its program's settings) fed ``act`` one value at a time; BeatEvents.
+
+    ``stamp_offset_s`` is added to madmom's ``frame / fps`` times (ours: frame k ends at (k+1)/fps,
+    less the tracker's half-frame latency: 0.5 / fps).
+    """
+    _import_madmom()
+    from madmom.features.beats import DBNBeatTrackingProcessor
+
+    dbn = DBNBeatTrackingProcessor(fps=fps, online=True)
+    times: list[float] = []
+    for a in act:
+        times += [float(t) + stamp_offset_s for t in dbn.process_online(np.atleast_1d(a), reset=False)]
+    return [BeatEvent(time_s=t, emitted_s=t, interval_s=0.0, confidence=1.0) for t in times]
+
+
+def level_scores(reference_s: np.ndarray, events: list) -> dict:
+    """F-measure of the acted-on beats against the reference at x2, at x1/2 (better parity), off-beat."""
+    import mir_eval
+
+    est = mir_eval.beat.trim_beats(np.array([max(e.time_s, e.emitted_s) for e in events]))
+    mid = (reference_s[:-1] + reference_s[1:]) / 2
+
+    def f(ref):
+        return mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref), est)
+
+    return {"x2": f(np.sort(np.concatenate([reference_s, mid]))),
+            "x1/2": max(f(reference_s[::2]), f(reference_s[1::2])), "off": f(mid)}
+
+
+def style_beat_intervals(items: dict[str, dict]) -> dict[str, float]:
+    """Per style, the median over the trained-on songs (source "dance") of their median beat interval
+    in the danced span, seconds: the tempo the live path may assume for a known style."""
+    from training.dataset import style_of
+
+    by_style: dict[str, list[float]] = {}
+    for name, it in items.items():
+        if it["source"] != "dance":
+            continue
+        b = it["beats_s"][(it["beats_s"] >= it["span_s"][0]) & (it["beats_s"] <= it["span_s"][1])]
+        if len(b) > 4:
+            by_style.setdefault(style_of(name), []).append(float(np.median(np.diff(b))))
+    return {k: float(np.median(v)) for k, v in by_style.items()}
 
 
 def fold_of(clips: list[Path]) -> dict[str, int]:
@@ -234,9 +310,15 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
     if args.compare_tags and len(args.tags) > 1:
         for t in args.tags:
             rows[f"  {_tag_name(t)} nets only ({len(args.seeds)})"] = []
+    cand = f"ours, ensemble of {K}, candidate {json.dumps(args.candidate)}"
+    if args.candidate is not None:
+        rows[cand], cpu[cand] = [], 0.0
     if args.lead:
         lead_name = f"ours, ensemble of {K}, {args.lead} frames ahead"
         rows[lead_name], cpu[lead_name] = [], 0.0
+        if args.candidate is not None:
+            lead_cand = f"ours, candidate, {args.lead} frames ahead"
+            rows[lead_cand], cpu[lead_cand] = [], 0.0
     clips = []
     audio_s = 0.0
     t_start = time.time()
@@ -252,6 +334,10 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
         events, t = track(frames, c["mean_act"], config, default)
         rows[ours].append(score_events(ref, events))
         cpu[ours] += t_feat + t_net + t
+        if args.candidate is not None:
+            events, t = track(frames, c["mean_act"], config, args.candidate)
+            rows[cand].append(score_events(ref, events))
+            cpu[cand] += t_feat + t_net + t
         if args.compare_tags and len(args.tags) > 1:
             for t in args.tags:
                 sub = [j for j, (tj, _) in enumerate(nets) if tj == t]
@@ -261,6 +347,10 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
             events, t = track(frames, c["mean_act"], config, {"lead_frames": args.lead})
             rows[lead_name].append(score_events(ref, events))
             cpu[lead_name] += t_feat + t_net + t
+            if args.candidate is not None:
+                events, t = track(frames, c["mean_act"], config, {**args.candidate, "lead_frames": args.lead})
+                rows[lead_cand].append(score_events(ref, events))
+                cpu[lead_cand] += t_feat + t_net + t
     print(f"ours: {len(clips)} clips tracked ({time.time() - t_start:.0f} s)", flush=True)
 
     if args.singles:
@@ -305,6 +395,9 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
                                                                  if args.madmom_centred else [])
     for n in others + ["librosa offline"]:
         rows[n], cpu[n] = [], 0.0
+    cross = ["  madmom's activation -> our filter", "  our activation -> madmom's DBN"] if args.cross else []
+    for n in cross:
+        rows[n], cpu[n] = [], None
     for i, (path, c) in enumerate(zip(paths, clips)):
         if not args.skip_madmom:
             y44 = load_audio(path, sr=44100)
@@ -317,6 +410,11 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
                 mm = madmom_beats(y44, centred=True)
                 cpu[others[-1]] += time.process_time() - t0
                 rows[others[-1]].append(score_events(c["ref"], mm))
+        if args.cross:
+            mm_act = madmom_activation(load_audio(path, sr=44100))
+            events, _ = track(c["frames"], madmom_to_our_frames(mm_act, len(c["frames"])), config, default)
+            rows[cross[0]].append(score_events(c["ref"], events))
+            rows[cross[1]].append(score_events(c["ref"], madmom_dbn_times(c["mean_act"], config.fps, 0.5 / config.fps)))
         y22 = load_audio(path, sr=22050)
         t0 = time.process_time()
         lb = offline_beats(y=y22, sr=22050)
@@ -326,7 +424,119 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
         print(f"  {path.stem:16s} " + "  ".join(f"{short.get(n, 'centred')} {rows[n][i]['F']:.2f}"
                                                 for n in [ours] + others + ["librosa offline"]), flush=True)
     summarise(rows, cpu, audio_s, "gtzan_dev (70 ms F-measure after 5 s)")
+    paired_difference(rows, ours, "madmom online")
+    if args.candidate is not None:
+        paired_difference(rows, cand, ours)
     return True
+
+
+def paired_difference(rows: dict[str, list[dict]], a: str, b: str, n_boot: int = 10000) -> None:
+    """Mean per-clip F difference of rows ``a`` minus ``b`` and its paired bootstrap 95 % interval."""
+    if a not in rows or b not in rows or not rows[a]:
+        return
+    d = np.array([x["F"] for x in rows[a]]) - np.array([x["F"] for x in rows[b]])
+    rng = np.random.default_rng(0)
+    boot = d[rng.integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    print(f"{a.strip()} minus {b.strip()}: F {d.mean():+.3f} (paired bootstrap 95 % {lo:+.3f} .. {hi:+.3f}, "
+          f"{len(d)} clips; better by > 0.05 on {int(np.sum(d > 0.05))}, worse by > 0.05 on {int(np.sum(d < -0.05))})")
+
+
+def dance_benchmark(args, config, block_frames, shipped, settings, variants, items, dance) -> None:
+    """Held-out dance songs (first 60 s): ours (shipped, recipe subsets, variants), madmom, cross-fed."""
+    from training.train_beat_net import dance_songs, net_name
+
+    songs = [n for n, _, held_out in dance_songs(dance) if held_out][: args.dance]
+    subsets = {}
+    if args.compare_tags and len(args.tags) > 1:
+        subsets = {f"ours, {_tag_name(t)} nets only ({len(args.seeds)})":
+                   BeatActivationEnsemble.load([ASSET_DIR / net_name(s, t) for s in args.seeds]) for t in args.tags}
+    ours = f"ours, shipped ensemble of {len(shipped)}"
+    vnames = [f"ours, {v}" for v, _ in variants]
+    cross = ["  madmom's activation -> our filter", "  our activation -> madmom's DBN"] if args.cross else []
+    dnames = [ours] + list(subsets) + ([] if args.skip_madmom else ["madmom online"]) + vnames + cross
+    drows: dict[str, list[dict]] = {n: [] for n in dnames}
+    dcpu: dict[str, float | None] = {n: (None if n in cross else 0.0) for n in dnames}
+    dur = 0.0
+    for name in songs:
+        y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=60.0)
+        dur += len(y) / config.sr
+        ref = items[name]["beats_s"]
+        ref = ref[ref <= len(y) / config.sr]
+        frames, t_feat = stream_frames(y, config, args.block)
+        act, t_net = activations(shipped, frames, block_frames)
+        mean_act = act.mean(axis=0)
+        events, t = track(frames, mean_act, config, settings)
+        dcpu[ours] += t_feat + t_net + t
+        drows[ours].append(score_events(ref, events))
+        levels = {ours: level_scores(ref, events)}
+        for sub_name, sub in subsets.items():
+            sub_act, t_sub = activations(sub, frames, block_frames)
+            events, t = track(frames, sub_act.mean(axis=0), config, settings)
+            dcpu[sub_name] += t_feat + t_sub + t
+            drows[sub_name].append(score_events(ref, events))
+        for vname, (_, make) in zip(vnames, variants):
+            events, t = track(frames, mean_act, config, make(name))
+            dcpu[vname] += t_feat + t_net + t
+            drows[vname].append(score_events(ref, events))
+            levels[vname] = level_scores(ref, events)
+        if not args.skip_madmom or args.cross:
+            y44 = load_audio(dance / name / "audio.mp3", sr=44100, duration_s=60.0)
+        if not args.skip_madmom:
+            t0 = time.process_time()
+            mm = madmom_beats(y44)
+            dcpu["madmom online"] += time.process_time() - t0
+            drows["madmom online"].append(score_events(ref, mm))
+            levels["madmom online"] = level_scores(ref, mm)
+        if args.cross:
+            events, _ = track(frames, madmom_to_our_frames(madmom_activation(y44), len(frames)), config, settings)
+            drows[cross[0]].append(score_events(ref, events))
+            drows[cross[1]].append(score_events(ref, madmom_dbn_times(mean_act, config.fps, 0.5 / config.fps)))
+        print(f"  {name:16s} " + "  ".join(f"[{n.strip()}] {drows[n][-1]['F']:.2f}" for n in dnames), flush=True)
+        if args.levels:
+            for n, lv in levels.items():
+                r = drows[n][-1]
+                print(f"      {n:48s} F {r['F']:.2f} CMLt {r['CMLt']:.2f} AMLt {r['AMLt']:.2f} | F against x2 "
+                      f"{lv['x2']:.2f}, x1/2 {lv['x1/2']:.2f}, off-beats {lv['off']:.2f}", flush=True)
+    if songs:
+        summarise(drows, dcpu, dur, "held-out dance songs vs level-fixed librosa beats (first 60 s)")
+        paired_difference(drows, ours, "madmom online")
+        for vname in vnames:
+            paired_difference(drows, vname, ours)
+
+
+def split_benchmark(args, config, block_frames, shipped, settings, variants, items, dance) -> None:
+    """The generator's test-split songs (danced span), per song: lead 0 and lead ``args.lead``."""
+    print(f"\ntest-split songs, danced span, vs level-fixed librosa beats (settings {settings})")
+    print(f"{'song':12s} {'settings':34s} {'trained on':>10s} {'ref ibi_s':>9s} {'ours F':>7s} {'ours ibi':>8s} "
+          f"{'lead ' + str(args.lead) + ' F':>9s} {'on-beat':>7s} {'half':>5s} {'gaps':>4s}"
+          + ("" if args.skip_madmom else f" {'madmom F':>9s} {'mm ibi':>7s}"))
+    for name in split_test_songs():
+        conf = json.loads((dance / name / "config.json").read_text())
+        start_s, end_s = conf["start_position"] / 25.0, conf["end_position"] / 25.0
+        y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=end_s)
+        it = items[name]
+        ref = it["beats_s"][(it["beats_s"] >= start_s) & (it["beats_s"] <= end_s)]
+        frames, _ = stream_frames(y, config, args.block)
+        act, _ = activations(shipped, frames, block_frames)
+
+        def in_span(events):
+            return [e for e in events if start_s <= max(e.time_s, e.emitted_s) <= end_s]
+
+        mm_txt = ""
+        if not args.skip_madmom:
+            mm = in_span(madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=end_s)))
+            mibi = np.median(np.diff([e.time_s for e in mm])) if len(mm) > 1 else float("nan")
+            mm_txt = f" {score_events(ref, mm)['F']:9.2f} {mibi:7.3f}"
+        for label, make in [("shipped", lambda n: settings)] + variants:
+            sets = make(name)
+            ev0 = in_span(track(frames, act.mean(axis=0), config, sets)[0])
+            ev6 = in_span(track(frames, act.mean(axis=0), config, {**sets, "lead_frames": args.lead})[0])
+            ibi = np.median(np.diff([e.time_s for e in ev0])) if len(ev0) > 1 else float("nan")
+            print(f"{name:12s} {label[:34]:34s} {it['source'] == 'dance'!s:>10s} {np.median(np.diff(ref)):9.3f} "
+                  f"{score_events(ref, ev0)['F']:7.2f} {ibi:8.3f} {score_events(ref, ev6)['F']:9.2f}"
+                  + " {:7.2f} {:5.2f} {:4d}".format(*phase_profile(ref, ev6)) + mm_txt, flush=True)
+            mm_txt = ""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -355,6 +565,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="also score each recipe's networks alone (GTZAN and dance songs)")
     parser.add_argument("--singles", action="store_true", help="also score each fold network alone")
     parser.add_argument("--tune", action="store_true", help="cross-validate the filter settings across the folds")
+    parser.add_argument("--candidate", type=json.loads, default=None,
+                        help='other filter settings to score beside the shipped ones, as JSON (e.g. \'{"late_any": true}\')')
+    parser.add_argument("--cross", action="store_true",
+                        help="also feed madmom's activation to our filter and ours to madmom's DBN")
+    parser.add_argument("--levels", action="store_true",
+                        help="per dance song: F against the reference at x2, x1/2 and the off-beats")
+    parser.add_argument("--style-prior", action="store_true",
+                        help="dance songs also with a tempo prior at the style's beat interval (from the trained-on songs)")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
 
@@ -368,75 +586,26 @@ def main(argv: list[str] | None = None) -> int:
         settings: dict = {}  # the tracker's defaults: what the product runs
         items = dance_items(config)
         dance = shared_dance_dataset()
+        from training.dataset import style_of
+
+        style_s = style_beat_intervals(items)
+        print("style beat intervals (median over the trained-on songs): "
+              + ", ".join(f"{k} {v:.3f} s" for k, v in sorted(style_s.items())))
+        # Our filter settings scored on the dance songs; the style-prior rows depend on the song's style.
+        variants: list[tuple[str, object]] = []
+        if args.candidate is not None:
+            variants.append(("candidate", lambda name: args.candidate))
+        if args.style_prior:
+            variants.append(("style prior (tempo_prior_bpm only)",
+                             lambda name: {"tempo_prior_bpm": 60.0 / style_s[style_of(name)]}))
+            variants.append(("style_tracker_settings", lambda name: style_tracker_settings(style_s[style_of(name)])))
+            if args.candidate is not None:
+                variants.append(("candidate + style_tracker_settings",
+                                 lambda name: {**args.candidate, **style_tracker_settings(style_s[style_of(name)])}))
     if args.dance:
-        from training.train_beat_net import dance_songs
-
-        songs = [n for n, _, held_out in dance_songs(dance) if held_out][: args.dance]
-        from training.train_beat_net import net_name
-
-        subsets = {}
-        if args.compare_tags and len(args.tags) > 1:
-            subsets = {f"ours, {_tag_name(t)} nets only ({len(args.seeds)})":
-                       BeatActivationEnsemble.load([ASSET_DIR / net_name(s, t) for s in args.seeds]) for t in args.tags}
-        dnames = ([f"ours, shipped ensemble of {len(shipped)}"] + list(subsets)
-                  + ([] if args.skip_madmom else ["madmom online"]))
-        drows: dict[str, list[dict]] = {n: [] for n in dnames}
-        dcpu: dict[str, float | None] = dict.fromkeys(dnames, 0.0)
-        dur = 0.0
-        for name in songs:
-            y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=60.0)
-            dur += len(y) / config.sr
-            ref = items[name]["beats_s"]
-            ref = ref[ref <= len(y) / config.sr]
-            frames, t_feat = stream_frames(y, config, args.block)
-            act, t_net = activations(shipped, frames, block_frames)
-            events, t = track(frames, act.mean(axis=0), config, settings)
-            dcpu[dnames[0]] += t_feat + t_net + t
-            drows[dnames[0]].append(score_events(ref, events))
-            for sub_name, sub in subsets.items():
-                sub_act, t_sub = activations(sub, frames, block_frames)
-                events, t = track(frames, sub_act.mean(axis=0), config, settings)
-                dcpu[sub_name] += t_feat + t_sub + t
-                drows[sub_name].append(score_events(ref, events))
-            if not args.skip_madmom:
-                t0 = time.process_time()
-                mm = madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=60.0))
-                dcpu["madmom online"] += time.process_time() - t0
-                drows["madmom online"].append(score_events(ref, mm))
-            short = [n.split(",")[0] if n in (dnames[0], "madmom online") else n.split(", ")[1].split(" ")[0]
-                     for n in dnames]
-            print(f"  {name:16s} " + "  ".join(f"{sh} {drows[n][-1]['F']:.2f}" for sh, n in zip(short, dnames)),
-                  flush=True)
-        if songs:
-            summarise(drows, dcpu, dur, "held-out dance songs vs level-fixed librosa beats (first 60 s)")
+        dance_benchmark(args, config, block_frames, shipped, settings, variants, items, dance)
     if args.test_split:
-        print(f"\ntest-split songs, danced span, vs level-fixed librosa beats (settings {settings})")
-        print(f"{'song':12s} {'trained on':>10s} {'ref ibi_s':>9s} {'ours F':>7s} {'ours ibi':>8s} "
-              f"{'lead ' + str(args.lead) + ' F':>9s} {'on-beat':>7s} {'half':>5s} {'gaps':>4s}"
-              + ("" if args.skip_madmom else f" {'madmom F':>9s} {'mm ibi':>7s}"))
-        for name in split_test_songs():
-            conf = json.loads((dance / name / "config.json").read_text())
-            start_s, end_s = conf["start_position"] / 25.0, conf["end_position"] / 25.0
-            y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=end_s)
-            it = items[name]
-            ref = it["beats_s"][(it["beats_s"] >= start_s) & (it["beats_s"] <= end_s)]
-            frames, _ = stream_frames(y, config, args.block)
-            act, _ = activations(shipped, frames, block_frames)
-
-            def in_span(events):
-                return [e for e in events if start_s <= max(e.time_s, e.emitted_s) <= end_s]
-
-            ev0 = in_span(track(frames, act.mean(axis=0), config, settings)[0])
-            ev6 = in_span(track(frames, act.mean(axis=0), config, {**settings, "lead_frames": args.lead})[0])
-            ibi = np.median(np.diff([e.time_s for e in ev0])) if len(ev0) > 1 else float("nan")
-            line = (f"{name:12s} {it['source'] == 'dance'!s:>10s} {np.median(np.diff(ref)):9.3f} "
-                    f"{score_events(ref, ev0)['F']:7.2f} {ibi:8.3f} {score_events(ref, ev6)['F']:9.2f}"
-                    + " {:7.2f} {:5.2f} {:4d}".format(*phase_profile(ref, ev6)))
-            if not args.skip_madmom:
-                mm = in_span(madmom_beats(load_audio(dance / name / "audio.mp3", sr=44100, duration_s=end_s)))
-                mibi = np.median(np.diff([e.time_s for e in mm])) if len(mm) > 1 else float("nan")
-                line += f" {score_events(ref, mm)['F']:9.2f} {mibi:7.3f}"
-            print(line, flush=True)
+        split_benchmark(args, config, block_frames, shipped, settings, variants, items, dance)
     return 0
 
 

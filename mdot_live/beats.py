@@ -46,7 +46,8 @@ from mdot_live.features import FeatureConfig, StreamingFeatures
 from mdot_live.paths import ASSET_DIR
 
 __all__ = ["BeatActivationEnsemble", "BeatActivationNet", "BeatEvent", "OnlineBeatTracker", "DEFAULT_BEAT_NETS",
-           "INPUT_RECIPES", "beat_net_inputs", "input_dim", "whole_file_inputs"]
+           "INPUT_RECIPES", "STYLE_MISS_PROBABILITY", "STYLE_PRIOR_OCTAVES", "beat_net_inputs", "input_dim",
+           "style_tracker_settings", "whole_file_inputs"]
 
 N_SHIPPED_NETS = 4
 #: Training recipes of the shipped ensemble, by file-name tag ("": the first recipe, ``beat_net_seed{S}``).
@@ -427,6 +428,7 @@ class _TempoPhaseFilter:
         jump_probability: float,
         tempo_prior_bpm: float | None = None,
         tempo_prior_octaves: float = 1.0,
+        miss_probability: float = 0.0,
     ) -> None:
         t_min = max(2, int(np.floor(60.0 * fps / max_bpm)))
         t_max = int(np.ceil(60.0 * fps / min_bpm))
@@ -458,6 +460,7 @@ class _TempoPhaseFilter:
         self._init = init / init.sum()
         self.obs_lambda = observation_lambda
         self.jump = jump_probability
+        self.miss = miss_probability
         self.reset()
 
     def reset(self) -> None:
@@ -470,7 +473,10 @@ class _TempoPhaseFilter:
         new = (1.0 - self.jump) * new + self.jump / self.n_states
         act = min(max(activation, 1e-4), 1.0 - 1e-4)
         off = (1.0 - act) / (self.obs_lambda - 1)
-        new *= off + self.beat_weight * (act - off)
+        # A beat the activation misses (probability m) looks like a non-beat frame: beat states emit
+        # (1 - m) a + m off, so a sparse activation (only some beats heard) costs a tempo less.
+        on = (1.0 - self.miss) * act + self.miss * off
+        new *= off + self.beat_weight * (on - off)
         self.alpha = new / new.sum()
 
     def next_beat(self) -> tuple[int, int]:
@@ -544,6 +550,34 @@ class _MeterGuess:
         return (beat_index - self.phase) % self.meter + 1
 
 
+#: Tempo prior width (octaves, sd of log2 tempo) and missed-beat probability of the tracker when the
+#: dance style, and so its beat interval, is known: chosen on the trained-on dance songs
+#: (docs/beats.md, "Product setting").
+STYLE_PRIOR_OCTAVES = 0.3
+STYLE_MISS_PROBABILITY = 0.1
+
+
+def style_tracker_settings(beat_interval_s: float) -> dict:
+    """Keyword arguments of :class:`OnlineBeatTracker` for music of a known style.
+
+    Parameters
+    ----------
+    beat_interval_s : float
+        The style's typical beat interval (e.g. the median over its training songs, as checkpoints
+        store in ``metadata["style_beat_interval_s"]``), seconds.
+
+    Returns
+    -------
+    settings : dict
+        ``tempo_prior_bpm`` at that interval, ``tempo_prior_octaves`` = :data:`STYLE_PRIOR_OCTAVES`
+        and ``miss_probability`` = :data:`STYLE_MISS_PROBABILITY`.
+    """
+    if not np.isfinite(beat_interval_s) or beat_interval_s <= 0:
+        raise ValueError(f"beat_interval_s must be a positive number of seconds, got {beat_interval_s!r}")
+    return {"tempo_prior_bpm": 60.0 / float(beat_interval_s), "tempo_prior_octaves": STYLE_PRIOR_OCTAVES,
+            "miss_probability": STYLE_MISS_PROBABILITY}
+
+
 def style_guess(*, meter: int | None, tempo_bpm: float | None) -> str | None:
     """A dance style for the music: waltz in 3/4; in 4/4 by tempo (rumba slow, cha-cha, tango fast)."""
     if meter is None or tempo_bpm is None:
@@ -588,6 +622,14 @@ class OnlineBeatTracker:
         When the most probable state jumps across its beat (it was at most this many frames
         before it and is now at most this many after), the beat is announced late instead of
         dropped.
+    late_any : bool
+        Announce late any beat the most probable state passed at most ``late_frames`` ago and that
+        was not announced, whatever the state before it (with False only when that state was
+        within ``lead_frames + late_frames`` of its own beat).
+    miss_probability : float
+        Probability that the activation misses a beat (beat states then emit like non-beat
+        ones): above 0 a sparse activation, where only some beats are heard, pulls the tempo
+        less towards the slowest period that fits the heard ones.
 
     Examples
     --------
@@ -608,12 +650,14 @@ class OnlineBeatTracker:
         transition_lambda: float = 100.0,
         observation_lambda: int = 12,
         jump_probability: float = 1e-5,
+        miss_probability: float = 0.0,
         tempo_prior_bpm: float | None = 120.0,
         tempo_prior_octaves: float = 1.0,
         lead_frames: int = 0,
         min_peak: float = 0.05,
         late_frames: int = 3,
         latency_s: float | None = None,
+        late_any: bool = False,
     ) -> None:
         if onset_fps is not None and feature_config is not None:
             raise ValueError("give feature_config or onset_fps, not both")
@@ -641,12 +685,14 @@ class OnlineBeatTracker:
             transition_lambda=transition_lambda,
             observation_lambda=observation_lambda,
             jump_probability=jump_probability,
+            miss_probability=miss_probability,
             tempo_prior_bpm=tempo_prior_bpm,
             tempo_prior_octaves=tempo_prior_octaves,
         )
         self.lead_frames = int(lead_frames)
         self.min_peak = float(min_peak)
         self.late_frames = int(late_frames)
+        self.late_any = bool(late_any)
         # Frame k is stamped at the end of its window: a beat first shows in the frame stamped up to
         # one hop after it, so on average half a frame earlier than the stamp.
         self.latency_s = 0.5 / self.fps if latency_s is None else float(latency_s)
@@ -785,7 +831,7 @@ class OnlineBeatTracker:
         prev_to_go, self._prev_to_go = self._prev_to_go, to_go
         if to_go <= self.lead_frames:
             beat_frame = k + to_go  # the frame whose stamp first follows the beat
-        elif prev_to_go <= self.lead_frames + self.late_frames and interval - to_go <= self.late_frames:
+        elif (self.late_any or prev_to_go <= self.lead_frames + self.late_frames) and interval - to_go <= self.late_frames:
             # The best state jumped across its beat without passing through the lead window:
             # announce that beat late rather than drop it.
             beat_frame = k - (interval - to_go)

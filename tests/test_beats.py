@@ -456,3 +456,96 @@ def test_training_is_reproducible(rng):
         np.testing.assert_array_equal(a[k], b[k])
     net = BeatActivationNet(a)
     assert net.push(frames[:20]).shape == (20,)
+
+
+def _sparse_waltz_onsets(fps: float, weak: float) -> tuple[np.ndarray, np.ndarray]:
+    """Onset values of a 88 BPM waltz: every beat for 10 s, then full-strength downbeats only (the
+    other beats at ``weak``), as in a ballroom waltz whose accompaniment the activation barely hears."""
+    beats = np.arange(0.5, 40.0, 60.0 / 88.0)
+    x = np.full(int(40.0 * fps), 1e-3)
+    for i, b in enumerate(beats):
+        x[int(np.ceil(b * fps)) - 1] = 1.0 if (b < 10.0 or i % 3 == 0) else weak
+    return x, beats
+
+
+@pytest.mark.parametrize("weak", [0.05, 0.1])
+def test_missed_beat_probability_holds_the_beat_when_only_downbeats_are_heard(weak):
+    from mdot_live.beats import style_tracker_settings
+
+    fps = FeatureConfig().fps
+    x, beats = _sparse_waltz_onsets(fps, weak)
+    for kw in ({"miss_probability": 0.1}, style_tracker_settings(60.0 / 88.0)):
+        events = OnlineBeatTracker(onset_fps=fps, activation="onset", **kw).push(x)
+        assert _f_after(beats, events, start_s=12.0) > 0.95, kw
+    # the filter with no missed beats re-phases there (F 0.0 at weak 0.05 when this was written)
+    events = OnlineBeatTracker(onset_fps=fps, activation="onset").push(x)
+    assert _f_after(beats, events, start_s=12.0) < 0.95
+
+
+def test_style_tracker_settings():
+    from mdot_live.beats import STYLE_MISS_PROBABILITY, STYLE_PRIOR_OCTAVES, style_tracker_settings
+
+    s = style_tracker_settings(0.683)
+    assert s == {"tempo_prior_bpm": pytest.approx(60.0 / 0.683), "tempo_prior_octaves": STYLE_PRIOR_OCTAVES,
+                 "miss_probability": STYLE_MISS_PROBABILITY}
+    assert OnlineBeatTracker(**s).push(np.zeros((0, FeatureConfig().dim))) == []
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError):
+            style_tracker_settings(bad)
+
+
+class _ScriptedFilter:
+    """Stands in for the tempo/phase filter: its most probable state follows a script."""
+
+    intervals = np.array([20])
+
+    def __init__(self, script):
+        self.script = list(script)
+
+    def reset(self):
+        self.k = 0
+
+    def step(self, activation):
+        self.k += 1
+
+    def next_beat(self):
+        return self.script[min(self.k, len(self.script)) - 1]
+
+
+@pytest.mark.parametrize("late_any", [False, True])
+def test_late_any_announces_a_beat_the_best_state_jumped_across(late_any):
+    # frames 0-3: 8..5 frames to the beat; frame 4: the best state is 2 frames past its beat
+    # (a jump from a state 5 frames before it: outside lead + late = 3 frames)
+    script = [(8, 20), (7, 20), (6, 20), (5, 20), (18, 20), (17, 20)]
+    tracker = OnlineBeatTracker(onset_fps=50.0, activation="onset", late_any=late_any)
+    tracker._filter = _ScriptedFilter(script)
+    tracker.reset()
+    tracker.push(np.full(len(script), 0.5))
+    if late_any:
+        assert tracker._beat_index == 1 and tracker._last_beat_frame == 4 - 2
+    else:
+        assert tracker._beat_index == 0
+
+
+def test_benchmark_helpers():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks.beat_tracker import level_scores, madmom_to_our_frames, style_beat_intervals
+
+    # madmom's frame i ends at i/100 s; ours k at (k+1)/50 s: ours takes madmom's 2k+1 and 2k+2
+    act100 = np.zeros(10)
+    act100[3] = 0.7
+    act100[6] = 0.2
+    np.testing.assert_array_equal(madmom_to_our_frames(act100, 5), [0.0, 0.7, 0.2, 0.0, 0.0])
+    ref = np.arange(0.0, 30.0, 0.5)
+    twice = [BeatEvent(time_s=t, emitted_s=t, interval_s=0.25, confidence=1.0) for t in np.arange(0.0, 30.0, 0.25)]
+    off = [BeatEvent(time_s=t + 0.25, emitted_s=t + 0.25, interval_s=0.5, confidence=1.0) for t in ref]
+    assert level_scores(ref, twice)["x2"] == pytest.approx(1.0, abs=0.02)
+    assert level_scores(ref, off)["off"] == pytest.approx(1.0, abs=0.02)
+    assert level_scores(ref, off)["x2"] < 0.7
+    items = {f"DANCE_W_{i}": {"source": "dance", "span_s": (0.0, 30.0), "beats_s": np.arange(0.0, 30.0, ibi)}
+             for i, ibi in enumerate([0.6, 0.7, 0.8])}
+    items["DANCE_W_9"] = {"source": "dance_test", "span_s": (0.0, 30.0), "beats_s": np.arange(0.0, 30.0, 0.3)}
+    items["DANCE_R_1"] = {"source": "dance", "span_s": (10.0, 20.0), "beats_s": np.r_[np.arange(0, 10, 0.2),
+                                                                                      np.arange(10, 30, 0.65)]}
+    got = style_beat_intervals(items)
+    assert got["waltz"] == pytest.approx(0.7) and got["rumba"] == pytest.approx(0.65)
