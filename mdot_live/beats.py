@@ -13,11 +13,15 @@ Pipeline, one feature frame (50 fps) at a time, never looking ahead:
    Krebs, Böck & Widmer [1]_: hidden state = (beat interval ``T`` in frames, position ``p`` in
    ``0..T-1``); ``p`` advances one step per frame, tempo may change only at the beat with
    probability ``∝ exp(-λ |T'/T - 1|)``, and a small uniform jump ``ε`` lets the filter follow an
-   abrupt tempo change. Beat states (``p`` near 0) emit ``a_t``, the others ``(1 - a_t)/(λ_obs - 1)``.
+   abrupt tempo change. Beat states (``p`` near 0) emit ``a_t``, the others ``(1 - a_t)/(λ_obs - 1)``
+   (with a missed-beat probability ``m``, beat states emit ``(1 - m) a_t + m (1 - a_t)/(λ_obs - 1)``).
 3. Prediction: the most probable state gives the frames until its next beat and the interval;
    when the beat is ``lead_frames`` or fewer frames away (0: it falls in the current frame) the
    tracker commits to it and emits a :class:`BeatEvent` with the predicted time, the stream time at
-   emission, the predicted interval to the following beat and a confidence.
+   emission, the predicted interval to the following beat and a confidence. A beat the most
+   probable state jumped across (it is now at most ``late_frames`` past it) is announced late.
+   For music of a known style, :func:`style_tracker_settings` narrows the tempo prior to the
+   style's beat interval.
 4. "No beat": a predicted beat counts as heard when the activation near it peaks above
    ``min_peak``; events are emitted only while at least 2 of the last 3 predicted beats were heard
    and the input is not silent for more than 1.1 beat intervals. So one missed beat is ridden
@@ -624,8 +628,8 @@ class OnlineBeatTracker:
         dropped.
     late_any : bool
         Announce late any beat the most probable state passed at most ``late_frames`` ago and that
-        was not announced, whatever the state before it (with False only when that state was
-        within ``lead_frames + late_frames`` of its own beat).
+        was not announced, whatever the state before it (default; False: only when that state was
+        within ``lead_frames + late_frames`` of its own beat, as shipped before the fourth round).
     miss_probability : float
         Probability that the activation misses a beat (beat states then emit like non-beat
         ones): above 0 a sparse activation, where only some beats are heard, pulls the tempo
@@ -657,7 +661,7 @@ class OnlineBeatTracker:
         min_peak: float = 0.05,
         late_frames: int = 3,
         latency_s: float | None = None,
-        late_any: bool = False,
+        late_any: bool = True,
     ) -> None:
         if onset_fps is not None and feature_config is not None:
             raise ValueError("give feature_config or onset_fps, not both")
