@@ -549,3 +549,15 @@ def test_benchmark_helpers():
                                                                                       np.arange(10, 30, 0.65)]}
     got = style_beat_intervals(items)
     assert got["waltz"] == pytest.approx(0.7) and got["rumba"] == pytest.approx(0.65)
+
+
+def test_cli_beats_with_a_style_beat_interval(tmp_path, capsys):
+    beats = beat_grid(88.0, duration_s=10.0, start_s=0.25)
+    wav = tmp_path / "clicks.wav"
+    sf.write(wav, click_track(beat_times_s=beats, duration_s=10.0, sr=44100, downbeat_times_s=beats[::3]), 44100)
+    out = tmp_path / "beats.txt"
+    assert cli.main(["beats", str(wav), "--out", str(out), "--beat-interval-s", "0.683"]) == 0
+    predicted, emitted, _ = np.loadtxt(out, ndmin=2).T
+    assert mir_eval.beat.f_measure(beats[beats > 3], np.maximum(predicted, emitted)[predicted > 3]) > 0.95
+    assert cli.main(["beats", str(wav), "--beat-interval-s", "0"]) == 1
+    assert "--beat-interval-s" in capsys.readouterr().err
