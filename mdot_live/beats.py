@@ -667,6 +667,8 @@ class OnlineBeatTracker:
             raise ValueError("give feature_config or onset_fps, not both")
         if lead_frames < 0:
             raise ValueError(f"lead_frames must be >= 0, got {lead_frames}")
+        if not 0.0 <= miss_probability < 1.0:
+            raise ValueError(f"miss_probability must be in [0, 1), got {miss_probability}")
         self.feature_config = feature_config if onset_fps is None else None
         if onset_fps is None and self.feature_config is None:
             self.feature_config = FeatureConfig()

@@ -492,6 +492,9 @@ def test_style_tracker_settings():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError):
             style_tracker_settings(bad)
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="miss_probability"):
+            OnlineBeatTracker(miss_probability=bad)
 
 
 class _ScriptedFilter:
