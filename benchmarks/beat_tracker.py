@@ -454,7 +454,9 @@ def dance_benchmark(args, config, block_frames, shipped, settings, variants, ite
     ours = f"ours, shipped ensemble of {len(shipped)}"
     vnames = [f"ours, {v}" for v, _ in variants]
     cross = ["  madmom's activation -> our filter", "  our activation -> madmom's DBN"] if args.cross else []
-    dnames = [ours] + list(subsets) + ([] if args.skip_madmom else ["madmom online"]) + vnames + cross
+    leads = ([f"{ours}, {args.lead} frames ahead"] + [f"{v}, {args.lead} frames ahead" for v in vnames]
+             if args.lead else [])
+    dnames = [ours] + list(subsets) + ([] if args.skip_madmom else ["madmom online"]) + vnames + leads + cross
     drows: dict[str, list[dict]] = {n: [] for n in dnames}
     dcpu: dict[str, float | None] = {n: (None if n in cross else 0.0) for n in dnames}
     dur = 0.0
@@ -480,6 +482,10 @@ def dance_benchmark(args, config, block_frames, shipped, settings, variants, ite
             dcpu[vname] += t_feat + t_net + t
             drows[vname].append(score_events(ref, events))
             levels[vname] = level_scores(ref, events)
+        for lname, sets in zip(leads, [settings] + [make(name) for _, make in variants]):
+            events, t = track(frames, mean_act, config, {**sets, "lead_frames": args.lead})
+            dcpu[lname] += t_feat + t_net + t
+            drows[lname].append(score_events(ref, events))
         if not args.skip_madmom or args.cross:
             y44 = load_audio(dance / name / "audio.mp3", sr=44100, duration_s=60.0)
         if not args.skip_madmom:
