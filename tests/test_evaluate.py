@@ -326,3 +326,17 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     final = json.loads((tmp_path / "final.json").read_text())
     assert final["round"] == S.FINAL_ROUND and final["chosen"] == str(chosen)
     assert str(chosen) == min(map(str, files), key=lambda k: final["table"][k]["fid"])
+
+
+def test_final_round_rule_with_a_diversity_floor():
+    from training.selection import RULE, _lowest_fid
+
+    table = {"ground truth": {"fid": 0.3, "diversity": 10.0},
+             "a.pt": {"fid": 20.0, "diversity": 7.0},    # lowest FID, not diverse enough
+             "b.pt": {"fid": 30.0, "diversity": 9.5},
+             "c.pt": {"fid": 25.0, "diversity": 9.0}}    # exactly at the floor: competes
+    assert _lowest_fid(table) == ("a.pt", RULE)
+    best, rule = _lowest_fid(table, min_diversity=0.9)
+    assert best == "c.pt" and "90%" in rule and "9.00" in rule
+    best, rule = _lowest_fid(table, min_diversity=0.99)  # nobody qualifies: all compete, and the rule says so
+    assert best == "a.pt" and rule.endswith("none is, so among all")

@@ -12,7 +12,8 @@ their best epoch by a criterion none of them was tuned on.
 
 Runs of one method that end in a near-tie go to a final round: ``python -m training.selection
 --final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
-dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID.
+dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID; ``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the
+ground truth's validation diversity compete (the evaluation issue's target, as a constraint).
 """
 
 from __future__ import annotations
@@ -41,9 +42,22 @@ def _epoch_of(path: str | Path) -> int:
     return int(Path(path).stem.split("_")[-1])
 
 
-def _lowest_fid(table: dict[str, dict]) -> str:
-    """The checkpoint of a :func:`score_checkpoints` table with the lowest validation FID (the rule)."""
-    return min((p for p in table if p != "ground truth"), key=lambda p: table[p].get("fid", np.inf))
+def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None) -> tuple[str, str]:
+    """The checkpoint of a :func:`score_checkpoints` table with the lowest validation FID (the rule).
+
+    With ``min_diversity`` (a fraction of the ground truth's diversity on the same songs), only
+    checkpoints at least that diverse compete; when none is, all do, and the returned note says so.
+    Returns ``(path, note)``.
+    """
+    runs = [p for p in table if p != "ground truth"]
+    if min_diversity is None:
+        return min(runs, key=lambda p: table[p].get("fid", np.inf)), RULE
+    floor = min_diversity * table["ground truth"]["diversity"]
+    diverse = [p for p in runs if table[p].get("diversity", -np.inf) >= floor]
+    rule = f"{RULE}, among those with diversity >= {min_diversity:.0%} of the ground truth's ({floor:.2f})"
+    if not diverse:
+        return min(runs, key=lambda p: table[p].get("fid", np.inf)), rule + ": none is, so among all"
+    return min(diverse, key=lambda p: table[p].get("fid", np.inf)), rule
 
 
 def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, split: str | Path | None = None,
@@ -104,7 +118,7 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
         raise CheckpointError(f"{run_dir}: no epoch_NNNN.pt checkpoints to select from")
     t0 = time.time()
     table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
-    best = _lowest_fid(table)
+    best, _ = _lowest_fid(table)
     ckpt = load_checkpoint(best)
     ckpt.training_state = None
     ckpt.metadata = {**ckpt.metadata, "selection": {
@@ -120,9 +134,11 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
 
 def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: str | Path,
                 split: str | Path | None = None, validation: Sequence[str] = VALIDATION_SEQUENCES,
-                classifier: str | Path | None = None) -> Path:
+                classifier: str | Path | None = None, min_diversity: float | None = None) -> Path:
     """Score near-tied checkpoints (of different runs) in the larger round; the lowest FID wins.
 
+    ``min_diversity``: only checkpoints whose validation diversity is at least this fraction of
+    the ground truth's compete (the issue's target is 0.9); see :func:`_lowest_fid`.
     Writes ``out`` (JSON: rule, round sizes, chosen path, table) and returns the chosen path.
     """
     from mdot_live.errors import CheckpointError
@@ -132,10 +148,11 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
         raise CheckpointError(f"no such checkpoint: {', '.join(missing)}")
     table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier,
                               **FINAL_ROUND)
-    best = _lowest_fid(table)
-    Path(out).write_text(json.dumps({"rule": RULE, "round": FINAL_ROUND, "validation_sequences": list(validation),
+    best, rule = _lowest_fid(table, min_diversity=min_diversity)
+    Path(out).write_text(json.dumps({"rule": rule, "round": FINAL_ROUND, "validation_sequences": list(validation),
                                      "chosen": str(best), "table": table}, indent=1))
-    print(f"final round: {best} (FID {table[best]['fid']:.1f}) of {len(paths)} -> {out}")
+    print(f"final round ({rule}): {best} (FID {table[best]['fid']:.1f}, diversity {table[best]['diversity']:.2f}) "
+          f"of {len(paths)} -> {out}")
     return Path(best)
 
 
@@ -148,11 +165,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", help="with --final: where to write the table (JSON)")
     parser.add_argument("--cache", help="prepared data (default: the user cache 'prepared')")
     parser.add_argument("--split", help="split YAML (default: configs/split.yaml)")
+    parser.add_argument("--min-diversity", type=float, metavar="FRACTION",
+                        help="with --final: only checkpoints with at least this fraction of the ground truth's "
+                             "validation diversity compete (e.g. 0.9)")
     args = parser.parse_args(argv)
     if args.final:
         if not args.out:
             parser.error("--final needs --out FILE.json")
-        final_round(args.paths, cache=args.cache, split=args.split, out=args.out)
+        final_round(args.paths, cache=args.cache, split=args.split, out=args.out, min_diversity=args.min_diversity)
         return 0
     for run in args.paths:
         select_run(run, cache=args.cache, split=args.split)
