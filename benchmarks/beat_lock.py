@@ -71,7 +71,8 @@ class Collect:
 
 
 def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float, activation: str,
-                rate_hz: float = 50.0, given_beats: np.ndarray | None = None):
+                rate_hz: float = 50.0, given_beats: np.ndarray | None = None, tempo_prior_bpm: float | None = 120.0,
+                tempo_prior_octaves: float = 1.0, latency_s: float | None = None):
     from mdot_live.audio_in import ArraySource
     from mdot_live.beats import OnlineBeatTracker
     from mdot_live.motion import Motion
@@ -80,7 +81,9 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
     sink = Collect()
     fc = gen.feature_config
     if given_beats is None:
-        tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)))
+        tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)),
+                                    tempo_prior_bpm=tempo_prior_bpm, tempo_prior_octaves=tempo_prior_octaves,
+                                    latency_s=latency_s)
     else:
         tracker = GivenBeats(given_beats, lead_s, fc.fps)
     perf = Performance(ArraySource(y, sr=sr, fast=True), gen, [sink], tracker=tracker,
@@ -161,14 +164,14 @@ def songs(args, sr, gen):
     return out
 
 
-def offline_motion(y: np.ndarray, sr: int, gen, style: str, beats_s: np.ndarray, seed: int):
-    """``mdot generate``'s dance of a song over given beats (whole-song features, offline steps)."""
-    from mdot_live.features import beat_features, extract_features
+def offline_motion(y: np.ndarray, sr: int, gen, style: str, beats_s: np.ndarray, seed: int, *, beat_lock: bool):
+    """``mdot generate``'s dance of a song over given beats (whole-song features, offline steps; with
+    ``beat_lock`` timed by the live scheduler, as ``mdot generate`` does by default)."""
+    from mdot_live.features import extract_features
+    from mdot_live.generator import dance_to_beats
 
-    fc = gen.feature_config
-    frames, _ = extract_features(y=y, sr=sr, config=fc)
-    segments = beat_features(frames, feature_fps=fc.fps, beat_times_s=beats_s, frames_per_beat=gen.frames_per_beat)
-    return gen.generate(segments, np.diff(beats_s), style, seed, start_s=float(beats_s[0]), fps=25.0)
+    frames, _ = extract_features(y=y, sr=sr, config=gen.feature_config)
+    return dance_to_beats(frames, beats_s, generator=gen, style=style, seed=seed, fps=25.0, beat_lock=beat_lock)
 
 
 def tracker_agreement(report, reference_s: np.ndarray) -> tuple[float, float]:
@@ -185,15 +188,34 @@ def tracker_agreement(report, reference_s: np.ndarray) -> tuple[float, float]:
     return float(f), float(np.median(d) * 1e3) if d.size else float("nan")
 
 
+COLUMNS = {  # key: (heading, live or offline, beat lock, beats given, style tempo prior)
+    "lock": ("live lock", "live", True, False, False),
+    "nolock": ("live no lock", "live", False, False, False),
+    "given": ("given beats, lock", "live", True, True, False),
+    "given_nolock": ("given, no lock", "live", False, True, False),
+    "offline": ("offline lock", "offline", True, True, False),
+    "offline_nolock": ("offline no lock", "offline", False, True, False),
+    "prior": ("live lock, prior", "live", True, False, True),
+    "prior_nolock": ("live no lock, prior", "live", False, False, True),
+}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--max-songs", type=int, default=None)
+    p.add_argument("--songs", default=None, help="comma-separated song names to keep (e.g. DANCE_W_14,demo waltz)")
     p.add_argument("--no-dataset", action="store_true")
     p.add_argument("--demo-s", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--lead-s", type=float, default=None, help="tracker announcement lead (default: the live default)")
+    p.add_argument("--columns", default="lock,nolock,given,given_nolock,offline,offline_nolock",
+                   help=f"which dances to score, comma-separated from {', '.join(COLUMNS)} ('prior': the "
+                        "tracker given a tempo prior at the style's beat interval)")
+    p.add_argument("--latency-s", type=float, default=None,
+                   help="the online tracker's latency_s (its beat times are the frame stamps less this; default: its own)")
+    p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
     p.add_argument("--report", type=Path, default=None,
                    help="prepared cache's report.json (style beat intervals; default: <cache>/prepared/report.json)")
     args = p.parse_args()
@@ -202,7 +224,7 @@ def main() -> None:
 
     from mdot_live.generator import Generator
     from mdot_live.paths import cache_dir
-    from mdot_live.stream import PerformanceConfig
+    from mdot_live.stream import PerformanceConfig, style_tempo_prior_bpm
 
     if args.report is None:
         args.report = cache_dir() / "prepared" / "report.json"
@@ -210,41 +232,55 @@ def main() -> None:
     lead_s = PerformanceConfig().lead_s if args.lead_s is None else args.lead_s
     gen = Generator.load(args.checkpoint)
     sr = gen.feature_config.sr
-    keys = ("lock", "nolock", "given", "given_nolock", "offline")
+    keys = [k.strip() for k in args.columns.split(",")]
+    unknown = set(keys) - set(COLUMNS)
+    if unknown:
+        p.error(f"unknown columns {sorted(unknown)}")
     print(f"checkpoint {gen.source}; tracker {args.tracker}, lead {lead_s:.2f} s; beat matching (paper 5.6) "
           f"minus chance, within the reference beats' span; reference beats at the style's level")
-    print(f"{'song':12s} {'style':8s} " + " ".join(f"{k:>19s}" for k in ("live lock", "live no lock",
-          "given beats, lock", "given, no lock", "offline")) + "   tracker F / offset; reference")
+    print(f"{'song':12s} {'style':8s} " + " ".join(f"{COLUMNS[k][0]:>19s}" for k in keys)
+          + "   tracker F / offset per live column; reference")
+    keep = None if args.songs is None else {n.strip() for n in args.songs.split(",")}
     rows = []
     for name, style, y, ref, note in songs(args, sr, gen):
+        if keep is not None and name not in keep:
+            continue
         span = (float(ref[0]), float(ref[-1]))
-        res = {}
-        live_report = None
-        for key, lock, given in (("lock", True, None), ("nolock", False, None), ("given", True, ref),
-                                 ("given_nolock", False, ref)):
+        res, agree = {}, {}
+        for key in keys:
+            _, where, lock, given, prior = COLUMNS[key]
+            if where == "offline":
+                res[key] = score(offline_motion(y, sr, gen, style, ref, args.seed, beat_lock=lock), ref, span)
+                continue
+            bpm = style_tempo_prior_bpm(gen, style) if prior else 120.0
             motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
-                                      activation=args.tracker, given_beats=given)
-            live_report = rep if key == "lock" else live_report
+                                      activation=args.tracker, given_beats=ref if given else None, tempo_prior_bpm=bpm,
+                                      tempo_prior_octaves=args.prior_octaves if prior else 1.0,
+                                      latency_s=args.latency_s)
             res[key] = score(motion, ref, span)
-        res["offline"] = score(offline_motion(y, sr, gen, style, ref, args.seed), ref, span)
-        f, off = tracker_agreement(live_report, ref)
-        rows.append((name, res, f))
+            if not given:
+                agree[key] = tracker_agreement(rep, ref)
+        rows.append((name, res, agree))
         cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in (res[k] for k in keys))
         offsets = "/".join(f"{res[k][3]:+.0f}" for k in keys)
-        print(f"{name:12s} {style:8s} {cells}   F {f:.2f} / {off:+.0f} ms; {note}, {len(ref)} beats; dance beat - "
+        trk = ", ".join(f"{k} F {f:.2f} / {off:+.0f} ms" for k, (f, off) in agree.items())
+        print(f"{name:12s} {style:8s} {cells}   {trk}; {note}, {len(ref)} beats; dance beat - "
               f"beat, median ms (same columns) {offsets}", flush=True)
     for group, pick in (("dataset", lambda n: not n.startswith("demo")), ("demo", lambda n: n.startswith("demo"))):
-        sel = [r for n, r, _ in rows if pick(n)]
+        sel = [(r, a) for n, r, a in rows if pick(n)]
         if not sel:
             continue
-        mean = {k: (np.mean([r[k][0] for r in sel]), np.mean([r[k][1] for r in sel])) for k in keys}
-        med = {k: np.nanmedian([r[k][3] for r in sel]) for k in keys}
+        mean = {k: (np.mean([r[k][0] for r, _ in sel]), np.mean([r[k][1] for r, _ in sel])) for k in keys}
+        med = {k: np.nanmedian([r[k][3] for r, _ in sel]) for k in keys}
+        pairs = [(a, b) for a, b in (("lock", "offline"), ("nolock", "offline_nolock"), ("given", "offline"),
+                                      ("prior", "offline")) if a in mean and b in mean]
+        fmean = {k: np.mean([a[k][0] for _, a in sel]) for k in sel[0][1]}
         print(f"mean over {len(sel)} {group} songs: "
               + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} ({v[0] - v[1]:+.3f})" for k, v in mean.items())
-              + f"; live(lock) - offline BM {100 * (mean['lock'][0] - mean['offline'][0]):+.1f} points, "
-              f"given beats (lock) - offline {100 * (mean['given'][0] - mean['offline'][0]):+.1f} points; "
-              "median over the songs of the dance beats' median offset from the beat (ms): "
-              + ", ".join(f"{k} {v:+.0f}" for k, v in med.items()))
+              + "; " + ", ".join(f"{a} - {b} BM {100 * (mean[a][0] - mean[b][0]):+.1f} points" for a, b in pairs)
+              + "; tracker F " + ", ".join(f"{k} {v:.3f}" for k, v in fmean.items())
+              + "; median over the songs of the dance beats' median offset from the beat (ms): "
+              + ", ".join(f"{k} {v:+.0f}" for k, v in med.items()), flush=True)
 
 
 if __name__ == "__main__":

@@ -70,6 +70,8 @@ def main() -> None:
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--sim", action="store_true", help="also drive the simulator (in its own process)")
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
+    p.add_argument("--probe", action="store_true",
+                   help="log garbage collections and the context of each live-process stall (stall_probe.py)")
     args = p.parse_args()
 
     from latency import load_generator, null_process
@@ -125,7 +127,14 @@ def main() -> None:
 
     starter = threading.Thread(target=start_bare, daemon=True)
     starter.start()
+    probe = None
+    if args.probe:
+        from stall_probe import StallProbe
+
+        probe = StallProbe().start()
     report = perf.run()
+    if probe is not None:
+        probe.stop()
     done.set()
     starter.join()
     bare_loop.stop()
@@ -150,6 +159,13 @@ def main() -> None:
           f"period or more after they were due; wake-ups a period or more late: {stalls.size}"
           + (f" (ms: {', '.join(f'{v:.1f}' for v in sorted(stalls)[-12:])})" if stalls.size else "")
           + f"; longest {max(report.stall_max_ms, stalls.max(initial=0.0)):.1f} ms")
+    if probe is not None:
+        at = np.asarray(st.stall_at_s) - probe.t0
+        long = [(a, v) for a, v in zip(at, stalls) if v > perf.control.lead_s * 1e3]
+        print(f"live process wake-ups later than the lead ({perf.control.lead_s * 1e3:.0f} ms): "
+              + (", ".join(f"{v:.1f} ms at {a:.1f} s" for a, v in long) or "none"))
+        for line in probe.summary(since=getattr(perf.control, "start_wall_s", 0.0)):
+            print(line)
     after = t >= 60.0
     for label, m in (("process tree", own + kids), ("live process", own), ("children", kids)):
         if not after.any():

@@ -31,25 +31,49 @@ import numpy as np
 from mdot_live.errors import ConfigError
 from mdot_live.scheduler import Scheduler, ScheduledPose
 
-__all__ = ["ControlLoop", "ControlStats", "MAX_RATE_HZ"]
+__all__ = ["ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "realtime_refusal"]
 
 MAX_RATE_HZ = 200.0
+DEFAULT_REALTIME_PRIORITY = 50
+"""``SCHED_FIFO`` priority ``mdot perform`` asks for in real time unless told otherwise."""
+
+
+def realtime_refusal(priority: int) -> str | None:
+    """Why a thread of this process may not run under ``SCHED_FIFO`` at ``priority``; None if it may.
+
+    Tried on a short-lived thread of its own (the policy ends with it), so nothing else changes.
+    """
+    refused: list[str] = []
+
+    def attempt() -> None:
+        try:  # pid 0 is the calling thread on Linux
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as exc:
+            refused.append(f"{type(exc).__name__}: {exc}")
+
+    probe = threading.Thread(target=attempt, name="mdot-rt-probe")
+    probe.start()
+    probe.join()
+    return refused[0] if refused else None
 
 
 @dataclass
 class ControlStats:
     """Counters of the control loop; ``jitter_s`` holds the most recent ``capacity`` wake-up delays,
-    ``stalls_s`` those of a period or more (hidden from a clocked sink while under the lead)."""
+    ``stalls_s`` those of a period or more (hidden from a clocked sink while under the lead) and
+    ``stall_at_s`` when each of them woke (``time.perf_counter``)."""
 
     ticks: int = 0
     underruns: int = 0
     capacity: int = 60_000
     jitter_s: deque = field(default_factory=deque)
     stalls_s: deque = field(default_factory=deque)
+    stall_at_s: deque = field(default_factory=deque)
 
     def __post_init__(self) -> None:
         self.jitter_s = deque(maxlen=self.capacity)
         self.stalls_s = deque(maxlen=self.capacity)
+        self.stall_at_s = deque(maxlen=self.capacity)
 
     def jitter_percentile_ms(self, q: float) -> float:
         """``q``-th percentile of the recorded wake-up delays, in milliseconds (nan when none)."""
@@ -176,6 +200,7 @@ class ControlLoop:
                 now = time.perf_counter()
                 if now - (due - lead) >= self.period_s:
                     self.stats.stalls_s.append(now - (due - lead))
+                    self.stats.stall_at_s.append(now)
                 if now - due >= self.period_s:  # missed at least one due time: skip, don't bunch
                     missed = int((now - due) // self.period_s)
                     self.stats.underruns += missed

@@ -181,3 +181,33 @@ def test_perform_names_the_robot_process_when_its_port_fails(fake_generator, cap
     assert main(["perform", "--duration-s", "1", "--output", "robot", "--port", "/dev/nonexistent-mdot",
                  "--no-record", "--quiet", "--tracker", "onset"]) != 0
     assert re.search(r"robot process \(pid \d+\): cannot open /dev/nonexistent-mdot", capsys.readouterr().err)
+
+
+def test_clock_priority_real_time_by_default_where_allowed_and_said_when_not(monkeypatch, capsys):
+    from mdot_live import control_loop
+    from mdot_live.commands.perform import choose_priority
+    from mdot_live.errors import ConfigError
+
+    monkeypatch.setattr(control_loop, "realtime_refusal", lambda p: None)
+    assert choose_priority(None, realtime=True) == control_loop.DEFAULT_REALTIME_PRIORITY
+    assert choose_priority(20, realtime=True) == 20
+    assert choose_priority(0, realtime=True) is None and choose_priority(None, realtime=False) is None
+    assert capsys.readouterr().out == ""
+    monkeypatch.setattr(control_loop, "realtime_refusal", lambda p: "PermissionError: [Errno 1] Operation not permitted")
+    assert choose_priority(None, realtime=True) is None
+    assert "refused here (PermissionError" in capsys.readouterr().out  # said, not silent
+    with pytest.raises(ConfigError, match="--realtime-priority 20: SCHED_FIFO refused"):
+        choose_priority(20, realtime=True)
+    with pytest.raises(ConfigError, match="0..99"):
+        choose_priority(120, realtime=True)
+
+
+def test_realtime_refusal_tries_on_a_thread_of_its_own():
+    import os
+
+    from mdot_live.control_loop import realtime_refusal
+
+    assert "Invalid argument" in realtime_refusal(0)  # SCHED_FIFO has no priority 0
+    before = os.sched_getscheduler(0)
+    realtime_refusal(10)  # allowed or not, the calling thread keeps its policy
+    assert os.sched_getscheduler(0) == before

@@ -39,7 +39,9 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (up to 200)")
     p.add_argument("--no-beat-lock", action="store_true", help="do not steer the dance's accents onto the beats")
     p.add_argument("--realtime-priority", type=int, default=None, metavar="P",
-                   help="run the control loop under SCHED_FIFO priority P (1-99; Linux, root or CAP_SYS_NICE)")
+                   help="in real time, run the clock processes and the control thread under SCHED_FIFO priority P "
+                        "(1-99; Linux, root or CAP_SYS_NICE; default 50 where the system allows it, said when it "
+                        "does not); 0: ordinary priority")
     p.add_argument("--duration-s", type=float, default=30.0, help="length of the demo music in seconds")
     p.add_argument("--tempo-bpm", type=float, default=None, help="tempo of the demo music (default: the style's)")
     p.add_argument("--tracker", choices=("net", "onset"), default="net",
@@ -119,17 +121,17 @@ def run(args: argparse.Namespace) -> int:
         elif name == "robot":
             sinks.append(open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate) if args.fast
                          else open_robot_process(profile=args.profile, port=args.port, rate_hz=args.rate))
-    if args.realtime_priority is not None and not 1 <= args.realtime_priority <= 99:
-        raise ConfigError(f"--realtime-priority must be 1..99, got {args.realtime_priority}")
+    priority = choose_priority(args.realtime_priority, realtime=not args.fast)
     config = PerformanceConfig(style=args.style, seed=args.seed, control_rate_hz=args.rate,
-                               beat_lock=not args.no_beat_lock, realtime_priority=args.realtime_priority)
+                               beat_lock=not args.no_beat_lock, realtime_priority=priority)
     status = StatusLine(enabled=not args.quiet)
     fc = gen.feature_config
     tracker = OnlineBeatTracker(fc, activation=args.tracker,
                                 lead_frames=max(1, int(round(config.lead_s * fc.fps))))
     perf = Performance(source, gen, sinks, config=config, tracker=tracker, style_hint=style_hint, status=status)
     print(f"mdot perform: {source.name} -> {', '.join(outputs)}"
-          f"{' (fast)' if args.fast else ''}; checkpoint {gen.source}; beat lock {'on' if config.beat_lock else 'off'}")
+          f"{' (fast)' if args.fast else ''}; checkpoint {gen.source}; beat lock {'on' if config.beat_lock else 'off'}"
+          + ("" if args.fast else f"; clock priority {'SCHED_FIFO ' + str(priority) if priority else 'ordinary'}"))
     report = perf.run()
     print(summary(report))
     if recorder is not None and recorder.motion is not None:
@@ -143,6 +145,33 @@ def run(args: argparse.Namespace) -> int:
         print("mdot perform: interrupted; outputs closed and recording written")
         return 130
     return 0
+
+
+def choose_priority(requested: int | None, *, realtime: bool) -> int | None:
+    """The ``SCHED_FIFO`` priority of the clocks and the control thread (None: ordinary).
+
+    Not given: :data:`~mdot_live.control_loop.DEFAULT_REALTIME_PRIORITY` where this system allows
+    it, else ordinary priority, printed (never silently). Given: exactly that (0: ordinary), a
+    refusal is a ConfigError.
+    """
+    from mdot_live.control_loop import DEFAULT_REALTIME_PRIORITY, realtime_refusal
+    from mdot_live.errors import ConfigError
+
+    if requested is not None and not 0 <= requested <= 99:
+        raise ConfigError(f"--realtime-priority must be 0..99, got {requested}")
+    if not realtime or requested == 0:
+        return None
+    priority = DEFAULT_REALTIME_PRIORITY if requested is None else requested
+    refusal = realtime_refusal(priority)
+    if refusal is None:
+        return priority
+    if requested is not None:
+        raise ConfigError(f"--realtime-priority {priority}: SCHED_FIFO refused ({refusal}; needs Linux and root or "
+                          "CAP_SYS_NICE)")
+    print(f"mdot perform: real-time priority (SCHED_FIFO {priority}) refused here ({refusal}); the clocks run at "
+          "ordinary priority, and poses may leave late on a loaded machine (grant CAP_SYS_NICE, or pass "
+          "--realtime-priority 0 to not ask)", flush=True)
+    return None
 
 
 def summary(report) -> str:

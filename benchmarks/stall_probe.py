@@ -1,0 +1,137 @@
+"""Where a stall of the live process comes from: garbage collections, page faults, CPU steal, threads.
+
+:class:`StallProbe` (used by ``soak.py --probe``) logs every garbage collection (generation,
+duration, objects collected; ``gc.callbacks``) and samples every ``period_s`` on a thread of its
+own: the process's page faults and involuntary context switches (``getrusage``), the machine's
+CPU steal and busy time (``/proc/stat``) and each thread's CPU time (``/proc/self/task``). When the
+probe's own wake-up comes ``stall_s`` or more late (it needs the GIL, as the control thread does),
+it keeps what changed over that gap: which threads ran, how many page faults, whether the
+virtual CPUs were stolen, which collections overlapped.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import resource
+import threading
+import time
+from dataclasses import dataclass, field
+
+__all__ = ["Stall", "StallProbe"]
+
+
+def _cpu_jiffies() -> tuple[int, int]:
+    """(steal, busy) jiffies of all CPUs from ``/proc/stat``."""
+    with open("/proc/stat") as fh:
+        f = [int(v) for v in fh.readline().split()[1:]]
+    user, nice, system, idle, iowait, irq, softirq, steal = f[:8]
+    return steal, user + nice + system + irq + softirq
+
+
+def _thread_cpu() -> dict[int, int]:
+    """Per native thread id of this process: utime + stime in clock ticks."""
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            out[int(tid)] = int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+@dataclass
+class Stall:
+    """One late wake-up of the probe and what happened in the gap before it."""
+
+    at_s: float
+    gap_ms: float
+    minflt: int
+    majflt: int
+    nivcsw: int
+    steal_ticks: int
+    busy_ticks: int
+    threads_ms: dict = field(default_factory=dict)
+    collections: list = field(default_factory=list)
+
+    def describe(self, t0: float) -> str:
+        ran = ", ".join(f"{k} {v:.0f}" for k, v in sorted(self.threads_ms.items(), key=lambda kv: -kv[1]) if v > 0)
+        slow = [c for c in self.collections if c[2] >= 1.0]
+        gcs = "; ".join(f"gen {g} {d:.1f} ms ({n} freed)" for _, g, d, n in slow) or "none of 1 ms or more"
+        return (f"at {self.at_s - t0:7.1f} s gap {self.gap_ms:6.1f} ms: page faults {self.minflt} minor / "
+                f"{self.majflt} major, {self.nivcsw} involuntary switches, CPU steal {self.steal_ticks} ticks, "
+                f"busy {self.busy_ticks} ticks (all CPUs); thread CPU ms: {ran or 'none'}; collections: {gcs}")
+
+
+class StallProbe:
+    """Samples this process every ``period_s`` and keeps the context of gaps of ``stall_s`` or more."""
+
+    def __init__(self, *, period_s: float = 0.02, stall_s: float = 0.04) -> None:
+        self.period_s, self.stall_s = period_s, stall_s
+        self.collections: list[tuple[float, int, float, int]] = []  # (end perf_counter, gen, ms, collected)
+        self.stalls: list[Stall] = []
+        self._gc_start = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.t0 = time.perf_counter()
+        self._tick_ms = 1000.0 / os.sysconf("SC_CLK_TCK")
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._gc_start = time.perf_counter()
+        else:
+            now = time.perf_counter()
+            self.collections.append((now, info["generation"], (now - self._gc_start) * 1e3, info["collected"]))
+
+    def start(self) -> "StallProbe":
+        self._steal0 = _cpu_jiffies()[0]
+        gc.callbacks.append(self._on_gc)
+        self._thread = threading.Thread(target=self._run, name="stall-probe", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
+        self.steal_ms = (_cpu_jiffies()[0] - self._steal0) * self._tick_ms
+
+    def _run(self) -> None:
+        names = {}
+        prev_t, prev_ru, prev_cpu, prev_thr = time.perf_counter(), resource.getrusage(resource.RUSAGE_SELF), \
+            _cpu_jiffies(), _thread_cpu()
+        while not self._stop.wait(self.period_s):
+            t = time.perf_counter()
+            ru, cpu, thr = resource.getrusage(resource.RUSAGE_SELF), _cpu_jiffies(), _thread_cpu()
+            gap = t - prev_t
+            if gap >= self.stall_s + self.period_s:
+                names.update({th.native_id: th.name for th in threading.enumerate()})
+                self.stalls.append(Stall(
+                    at_s=t, gap_ms=(gap - self.period_s) * 1e3, minflt=ru.ru_minflt - prev_ru.ru_minflt,
+                    majflt=ru.ru_majflt - prev_ru.ru_majflt, nivcsw=ru.ru_nivcsw - prev_ru.ru_nivcsw,
+                    steal_ticks=cpu[0] - prev_cpu[0], busy_ticks=cpu[1] - prev_cpu[1],
+                    threads_ms={names.get(tid, str(tid)): (v - prev_thr.get(tid, 0)) * self._tick_ms
+                                for tid, v in thr.items()},
+                    collections=[c for c in self.collections if c[0] >= prev_t - 0.2]))
+            prev_t, prev_ru, prev_cpu, prev_thr = t, ru, cpu, thr
+
+    def summary(self, since: float = 0.0) -> list[str]:
+        """Lines: collections by generation (count, p99 and max ms) before and from ``since``
+        (``time.perf_counter``, e.g. the control loop's start), CPU steal, each stall's context."""
+        lines = []
+        for label, keep in (("before the control loop", lambda c: c[0] < since),
+                            ("while the control loop ran", lambda c: c[0] >= since)):
+            for g in (0, 1, 2):
+                d = sorted(c[2] for c in self.collections if c[1] == g and keep(c))
+                if d:
+                    lines.append(f"gc generation {g}, {label}: {len(d)} collections, p99 "
+                                 f"{d[min(len(d) - 1, int(0.99 * len(d)))]:.2f} ms, max {d[-1]:.2f} ms")
+        lines.append(f"CPU steal over the run (all CPUs): {self.steal_ms:.0f} ms; probe wake-ups "
+                     f"{self.stall_s * 1e3:.0f} ms or more late: {len(self.stalls)} (times from the probe's start; "
+                     f"control loop from {since - self.t0:.1f} s)")
+        lines += ["  " + s.describe(self.t0) for s in self.stalls]
+        return lines
