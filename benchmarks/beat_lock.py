@@ -72,7 +72,7 @@ class Collect:
 
 def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float, activation: str,
                 rate_hz: float = 50.0, given_beats: np.ndarray | None = None, tempo_prior_bpm: float | None = 120.0,
-                tempo_prior_octaves: float = 1.0, latency_s: float | None = None):
+                tempo_prior_octaves: float = 1.0, latency_s: float | None = None, tracker_kwargs: dict | None = None):
     from mdot_live.audio_in import ArraySource
     from mdot_live.beats import OnlineBeatTracker
     from mdot_live.motion import Motion
@@ -82,8 +82,8 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
     fc = gen.feature_config
     if given_beats is None:
         tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)),
-                                    tempo_prior_bpm=tempo_prior_bpm, tempo_prior_octaves=tempo_prior_octaves,
-                                    latency_s=latency_s)
+                                    latency_s=latency_s, **(tracker_kwargs or {"tempo_prior_bpm": tempo_prior_bpm,
+                                                                                "tempo_prior_octaves": tempo_prior_octaves}))
     else:
         tracker = GivenBeats(given_beats, lead_s, fc.fps)
     perf = Performance(ArraySource(y, sr=sr, fast=True), gen, [sink], tracker=tracker,
@@ -197,6 +197,7 @@ COLUMNS = {  # key: (heading, live or offline, beat lock, beats given, style tem
     "offline_nolock": ("offline no lock", "offline", False, True, False),
     "prior": ("live lock, prior", "live", True, False, True),
     "prior_nolock": ("live no lock, prior", "live", False, False, True),
+    "style": ("live lock, style set", "live", True, False, "style"),
 }
 
 
@@ -212,7 +213,8 @@ def main() -> None:
     p.add_argument("--lead-s", type=float, default=None, help="tracker announcement lead (default: the live default)")
     p.add_argument("--columns", default="lock,nolock,given,given_nolock,offline,offline_nolock",
                    help=f"which dances to score, comma-separated from {', '.join(COLUMNS)} ('prior': the "
-                        "tracker given a tempo prior at the style's beat interval)")
+                        "tracker given a tempo prior at the style's beat interval; 'style': the tracker's own "
+                        "settings for a known style, mdot_live.beats.style_tracker_settings)")
     p.add_argument("--latency-s", type=float, default=None,
                    help="the online tracker's latency_s (its beat times are the frame stamps less this; default: its own)")
     p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
@@ -253,10 +255,15 @@ def main() -> None:
                 res[key] = score(offline_motion(y, sr, gen, style, ref, args.seed, beat_lock=lock), ref, span)
                 continue
             bpm = style_tempo_prior_bpm(gen, style) if prior else 120.0
+            kwargs = None
+            if prior == "style":  # the beat tracker's own settings for a known style
+                from mdot_live.beats import style_tracker_settings
+
+                kwargs = style_tracker_settings(gen.beat_interval_hint_s(style))
             motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
                                       activation=args.tracker, given_beats=ref if given else None, tempo_prior_bpm=bpm,
                                       tempo_prior_octaves=args.prior_octaves if prior else 1.0,
-                                      latency_s=args.latency_s)
+                                      latency_s=args.latency_s, tracker_kwargs=kwargs)
             res[key] = score(motion, ref, span)
             if not given:
                 agree[key] = tracker_agreement(rep, ref)
