@@ -12,9 +12,11 @@ Pipeline, one feature frame (50 fps) at a time, never looking ahead:
 2. Tempo and phase: a forward (filtering) pass of the bar-pointer hidden Markov model of
    Krebs, Böck & Widmer [1]_: hidden state = (beat interval ``T`` in frames, position ``p`` in
    ``0..T-1``); ``p`` advances one step per frame, tempo may change only at the beat with
-   probability ``∝ exp(-λ |T'/T - 1|)``, and a small uniform jump ``ε`` lets the filter follow an
+   probability ``∝ exp(-λ |T'/T - 1|)``, and a small uniform jump ``ε``, applied only in frames
+   where an activation peak comes where the prediction expects no beat, lets the filter follow an
    abrupt tempo change. Beat states (``p`` near 0) emit ``a_t``, the others ``(1 - a_t)/(λ_obs - 1)``
-   (with a missed-beat probability ``m``, beat states emit ``(1 - m) a_t + m (1 - a_t)/(λ_obs - 1)``).
+   (with a missed-beat probability ``m``, beat states emit ``(1 - m) a_t + m (1 - a_t)/(λ_obs - 1)``;
+   ``m`` rises in weak passages, where the activation has not peaked for 2 s).
 3. Prediction: the most probable state gives the frames until its next beat and the interval;
    when the beat is ``lead_frames`` or fewer frames away (0: it falls in the current frame) the
    tracker commits to it and emits a :class:`BeatEvent` with the predicted time, the stream time at
@@ -433,6 +435,10 @@ class _TempoPhaseFilter:
         tempo_prior_bpm: float | None = None,
         tempo_prior_octaves: float = 1.0,
         miss_probability: float = 0.0,
+        surprise_threshold: float | None = None,
+        weak_miss_probability: float = 0.0,
+        weak_peak: float = 0.4,
+        weak_window_s: float = 2.0,
     ) -> None:
         t_min = max(2, int(np.floor(60.0 * fps / max_bpm)))
         t_max = int(np.ceil(60.0 * fps / min_bpm))
@@ -465,21 +471,36 @@ class _TempoPhaseFilter:
         self.obs_lambda = observation_lambda
         self.jump = jump_probability
         self.miss = miss_probability
+        self.surprise_threshold = surprise_threshold
+        self.weak_miss = weak_miss_probability
+        self.weak_peak = weak_peak
+        self._recent = np.zeros(max(1, int(round(weak_window_s * fps))))
         self.reset()
 
     def reset(self) -> None:
         self.alpha = self._init.copy()
+        self._recent[:] = 0.0
+        self._n = 0
 
     def step(self, activation: float) -> None:
         a = self.alpha
         new = np.roll(a, 1)
         new[self.first] = a[self.last] @ self.trans
-        new = (1.0 - self.jump) * new + self.jump / self.n_states
         act = min(max(activation, 1e-4), 1.0 - 1e-4)
-        off = (1.0 - act) / (self.obs_lambda - 1)
+        # The uniform jump re-phases the filter. Gated by surprise (an activation peak where the
+        # prediction puts little beat probability), it follows a tempo change but does not let a
+        # weak, sparse passage pull the filter to another period (the bar's, 3/2 of the beat).
+        if self.surprise_threshold is None or act * (1.0 - float(new @ self.beat_weight)) > self.surprise_threshold:
+            new = (1.0 - self.jump) * new + self.jump / self.n_states
+        self._recent[self._n % len(self._recent)] = act
+        self._n += 1
         # A beat the activation misses (probability m) looks like a non-beat frame: beat states emit
-        # (1 - m) a + m off, so a sparse activation (only some beats heard) costs a tempo less.
-        on = (1.0 - self.miss) * act + self.miss * off
+        # (1 - m) a + m off, so a sparse activation (only some beats heard) costs a tempo less. In a
+        # weak passage (recent peak below weak_peak) m rises towards weak_miss_probability.
+        weakness = max(0.0, 1.0 - float(self._recent.max()) / self.weak_peak)
+        miss = max(self.miss, self.weak_miss * weakness)
+        off = (1.0 - act) / (self.obs_lambda - 1)
+        on = (1.0 - miss) * act + miss * off
         new *= off + self.beat_weight * (on - off)
         self.alpha = new / new.sum()
 
@@ -634,6 +655,16 @@ class OnlineBeatTracker:
         Probability that the activation misses a beat (beat states then emit like non-beat
         ones): above 0 a sparse activation, where only some beats are heard, pulls the tempo
         less towards the slowest period that fits the heard ones.
+    surprise_threshold : float or None
+        The uniform jump (``jump_probability``) applies only in frames whose activation is a
+        surprise, ``a_t (1 - P(beat state | past)) > surprise_threshold`` (default 0.5, fifth
+        round): a tempo change is followed, a weak passage does not re-phase the filter. None:
+        every frame (as before the fifth round).
+    weak_miss_probability, weak_peak : float
+        In a weak passage the missed-beat probability rises to ``weak_miss_probability``:
+        ``m_t = max(miss_probability, weak_miss_probability * max(0, 1 - peak_t / weak_peak))``
+        with ``peak_t`` the largest activation of the last 2 s (defaults 0.8 and 0.4, fifth
+        round; ``weak_miss_probability=0`` switches it off).
 
     Examples
     --------
@@ -662,6 +693,9 @@ class OnlineBeatTracker:
         late_frames: int = 3,
         latency_s: float | None = None,
         late_any: bool = True,
+        surprise_threshold: float | None = 0.5,
+        weak_miss_probability: float = 0.8,
+        weak_peak: float = 0.4,
     ) -> None:
         if onset_fps is not None and feature_config is not None:
             raise ValueError("give feature_config or onset_fps, not both")
@@ -669,6 +703,12 @@ class OnlineBeatTracker:
             raise ValueError(f"lead_frames must be >= 0, got {lead_frames}")
         if not 0.0 <= miss_probability < 1.0:
             raise ValueError(f"miss_probability must be in [0, 1), got {miss_probability}")
+        if not 0.0 <= weak_miss_probability < 1.0:
+            raise ValueError(f"weak_miss_probability must be in [0, 1), got {weak_miss_probability}")
+        if surprise_threshold is not None and not 0.0 <= surprise_threshold < 1.0:
+            raise ValueError(f"surprise_threshold must be None or in [0, 1), got {surprise_threshold}")
+        if not weak_peak > 0.0:
+            raise ValueError(f"weak_peak must be > 0, got {weak_peak}")
         self.feature_config = feature_config if onset_fps is None else None
         if onset_fps is None and self.feature_config is None:
             self.feature_config = FeatureConfig()
@@ -694,6 +734,9 @@ class OnlineBeatTracker:
             miss_probability=miss_probability,
             tempo_prior_bpm=tempo_prior_bpm,
             tempo_prior_octaves=tempo_prior_octaves,
+            surprise_threshold=surprise_threshold,
+            weak_miss_probability=weak_miss_probability,
+            weak_peak=weak_peak,
         )
         self.lead_frames = int(lead_frames)
         self.min_peak = float(min_peak)

@@ -477,9 +477,62 @@ def test_missed_beat_probability_holds_the_beat_when_only_downbeats_are_heard(we
     for kw in ({"miss_probability": 0.1}, style_tracker_settings(60.0 / 88.0)):
         events = OnlineBeatTracker(onset_fps=fps, activation="onset", **kw).push(x)
         assert _f_after(beats, events, start_s=12.0) > 0.95, kw
-    # the filter with no missed beats re-phases there (F 0.0 at weak 0.05 when this was written)
+    # the fifth round's default (surprise-gated jump, missed beats likelier in weak passages) holds too
     events = OnlineBeatTracker(onset_fps=fps, activation="onset").push(x)
+    assert _f_after(beats, events, start_s=12.0) > 0.95
+    # the fourth round's filter re-phases there (F 0.0 when this was written)
+    events = OnlineBeatTracker(onset_fps=fps, activation="onset", surprise_threshold=None,
+                               weak_miss_probability=0.0).push(x)
     assert _f_after(beats, events, start_s=12.0) < 0.95
+
+
+def _filter(**kw):
+    from mdot_live.beats import _TempoPhaseFilter
+
+    return _TempoPhaseFilter(fps=50.0, min_bpm=55.0, max_bpm=215.0, transition_lambda=100.0,
+                             observation_lambda=12, jump_probability=1e-2, **kw)
+
+
+def test_uniform_jump_only_on_surprise():
+    for threshold, activation, jumps in ((0.5, 0.01, False), (0.5, 0.9, True), (None, 0.01, True)):
+        f = _filter(surprise_threshold=threshold)
+        state = int(f.first[20] + 10)  # mid-beat: the next frame is no beat state
+        f.alpha = np.zeros(f.n_states)
+        f.alpha[state] = 1.0
+        f.step(activation)
+        assert (np.count_nonzero(f.alpha) > 1) == jumps, (threshold, activation)
+        if not jumps:
+            assert f.alpha[state + 1] == 1.0
+
+
+def test_weak_passage_raises_missed_beat_probability():
+    # After 2 s without a peak above weak_peak, a beat state emits like a missed beat: with
+    # weak_miss_probability 0.8 an unheard beat costs a hypothesis much less than without.
+    def beat_vs_off(**kw):
+        f = _filter(surprise_threshold=0.5, **kw)
+        for _ in range(100):
+            f.step(0.02)
+        beat, off = int(f.first[20] + 1), int(f.first[20] + 10)  # inside the beat states, outside
+        f.alpha = np.zeros(f.n_states)
+        f.alpha[[beat - 1, off - 1]] = 0.5
+        f.step(0.02)
+        return f.alpha[beat] / f.alpha[off]
+
+    with_weak, without = beat_vs_off(weak_miss_probability=0.8), beat_vs_off()
+    assert without == pytest.approx(0.02 / (0.98 / 11), rel=1e-6)
+    m = 0.8 * (1.0 - 0.02 / 0.4)  # the last 2 s peaked at 0.02
+    assert with_weak == pytest.approx(((1 - m) * 0.02 + m * 0.98 / 11) / (0.98 / 11), rel=1e-6)
+    # a recent strong peak switches it off
+    f = _filter(surprise_threshold=0.5, weak_miss_probability=0.8)
+    f.step(0.9)
+    assert f._recent.max() == pytest.approx(0.9)
+
+
+def test_new_filter_options_are_checked():
+    for kw, name in (({"surprise_threshold": 1.0}, "surprise_threshold"), ({"surprise_threshold": -0.1}, "surprise_threshold"),
+                     ({"weak_miss_probability": 1.0}, "weak_miss_probability"), ({"weak_peak": 0.0}, "weak_peak")):
+        with pytest.raises(ValueError, match=name):
+            OnlineBeatTracker(**kw)
 
 
 def test_style_tracker_settings():
