@@ -198,6 +198,7 @@ COLUMNS = {  # key: (heading, live or offline, beat lock, beats given, style tem
     "prior": ("live lock, prior", "live", True, False, True),
     "prior_nolock": ("live no lock, prior", "live", False, False, True),
     "style": ("live lock, style set", "live", True, False, "style"),
+    "alt_lead": ("live lock, alt lead", "live", True, False, False),
 }
 
 
@@ -211,6 +212,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--lead-s", type=float, default=None, help="tracker announcement lead (default: the live default)")
+    p.add_argument("--alt-lead-s", type=float, default=0.2, help="announcement lead of the 'alt_lead' column")
     p.add_argument("--columns", default="lock,nolock,given,given_nolock,offline,offline_nolock",
                    help=f"which dances to score, comma-separated from {', '.join(COLUMNS)} ('prior': the "
                         "tracker given a tempo prior at the style's beat interval; 'style': the tracker's own "
@@ -260,7 +262,8 @@ def main() -> None:
                 from mdot_live.beats import style_tracker_settings
 
                 kwargs = style_tracker_settings(gen.beat_interval_hint_s(style))
-            motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
+            motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed,
+                                      lead_s=args.alt_lead_s if key == "alt_lead" else lead_s,
                                       activation=args.tracker, given_beats=ref if given else None, tempo_prior_bpm=bpm,
                                       tempo_prior_octaves=args.prior_octaves if prior else 1.0,
                                       latency_s=args.latency_s, tracker_kwargs=kwargs)
