@@ -4,7 +4,7 @@ librosa's offline tracker counts some waltzes at eighth notes (docs/data.md: 8 o
 songs). A dance generated on such beats runs at twice the tempo it was trained for, so data
 preparation, ``mdot generate`` and the benchmarks bring every track to its style's level with the
 style's median beat interval as the hint (stored in checkpoints as
-``metadata["style_beat_interval_s"]``).
+``metadata["style_stats"][style]["beat_interval_s"]``; ``Generator.beat_interval_hint_s`` reads it).
 """
 
 from __future__ import annotations

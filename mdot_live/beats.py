@@ -588,8 +588,8 @@ def style_tracker_settings(beat_interval_s: float) -> dict:
     Parameters
     ----------
     beat_interval_s : float
-        The style's typical beat interval (e.g. the median over its training songs, as checkpoints
-        store in ``metadata["style_beat_interval_s"]``), seconds.
+        The style's typical beat interval (e.g. the median over its training songs, which
+        :meth:`mdot_live.generator.Generator.beat_interval_hint_s` reads from the checkpoint), seconds.
 
     Returns
     -------
