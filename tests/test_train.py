@@ -189,6 +189,7 @@ def _ddp_worker(rank: int, world: int, port: int, out_dir: str) -> None:
 
     try:
         train(tiny_config(Path(out_dir), epochs=1), segments=_segments(), progress=False)
+        dist.barrier()  # rank 0 saves the export after the last step: tear down together, not while it works
     finally:
         if dist.is_initialized():
             dist.destroy_process_group()
