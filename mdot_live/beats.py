@@ -58,9 +58,16 @@ __all__ = ["BeatActivationEnsemble", "BeatActivationNet", "BeatEvent", "OnlineBe
 N_SHIPPED_NETS = 4
 #: Training recipes of the shipped ensemble, by file-name tag ("": the first recipe, ``beat_net_seed{S}``).
 SHIPPED_TAGS = ("", "flux")
+
+
+def beat_net_file_name(seed: int, tag: str = "", fold: int | None = None) -> str:
+    """File name of the beat network of recipe ``tag`` and ``seed``, trained on all the data or, with
+    ``fold``, without that GTZAN fold: ``beat_net_[TAG_][foldF_]seedS.npz``."""
+    return f"beat_net_{tag + '_' if tag else ''}{'' if fold is None else f'fold{fold}_'}seed{seed}.npz"
+
+
 #: The shipped ensemble: for each tag, the networks trained on all the beat data with seeds 0..N-1.
-DEFAULT_BEAT_NETS = tuple(ASSET_DIR / f"beat_net_{t + '_' if t else ''}seed{s}.npz"
-                          for t in SHIPPED_TAGS for s in range(N_SHIPPED_NETS))
+DEFAULT_BEAT_NETS = tuple(ASSET_DIR / beat_net_file_name(s, t) for t in SHIPPED_TAGS for s in range(N_SHIPPED_NETS))
 
 
 @dataclass(frozen=True)

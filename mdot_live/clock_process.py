@@ -18,7 +18,7 @@ import numpy as np
 
 from mdot_live.errors import ConfigError
 
-__all__ = ["SlotWriter", "clock_main", "error_message", "run_clock", "wait_for_bell"]
+__all__ = ["SlotWriter", "clock_main", "error_message", "run_clock", "set_realtime_priority", "wait_for_bell"]
 
 # Shared counters (int64). The sink's: the slot's sequence (2 per pose, odd while written),
 # closing, poses sent by the sink, poses skipped (overwritten before the sink's process took them).
@@ -27,6 +27,21 @@ __all__ = ["SlotWriter", "clock_main", "error_message", "run_clock", "wait_for_b
 # clock woke a whole period or more late for, ticks whose pose was not queued by their deadline.
 SEQ, CLOSING, SENT, SKIPPED, CLOCK, FIRST, LAST, DUE, LATE, DRY = range(10)
 JITTER_CAPACITY = 60_000
+
+
+def set_realtime_priority(priority: int, what: str) -> None:
+    """Run the calling thread (Linux: pid 0) under ``SCHED_FIFO`` at ``priority``.
+
+    Raises
+    ------
+    ConfigError
+        When the system refuses (not Linux, or neither root nor CAP_SYS_NICE); names ``what``.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        raise ConfigError(f"cannot run {what} at real-time priority {priority} (needs Linux and root or "
+                          f"CAP_SYS_NICE): {type(exc).__name__}: {exc}") from exc
 
 
 def error_message(exc: BaseException) -> tuple:
@@ -97,11 +112,7 @@ def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: de
             return
     start, period, priority = float(clock[0]), float(clock[1]), int(clock[2])
     if priority:
-        try:  # pid 0: this process
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (OSError, AttributeError) as exc:
-            raise ConfigError(f"cannot run at real-time priority {priority} (needs Linux and root or "
-                              f"CAP_SYS_NICE): {exc}") from exc
+        set_realtime_priority(priority, "the clock process")
     k = int(state[FIRST])
     while True:
         deadline = start + k * period

@@ -20,7 +20,6 @@ records the stream time at which the first pose at or past it leaves, for the la
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from collections import deque
@@ -28,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mdot_live.clock_process import set_realtime_priority
 from mdot_live.errors import ConfigError
 from mdot_live.scheduler import Scheduler, ScheduledPose
 
@@ -46,10 +46,10 @@ def realtime_refusal(priority: int) -> str | None:
     refused: list[str] = []
 
     def attempt() -> None:
-        try:  # pid 0 is the calling thread on Linux
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (OSError, AttributeError) as exc:
-            refused.append(f"{type(exc).__name__}: {exc}")
+        try:
+            set_realtime_priority(priority, "a probe thread")
+        except ConfigError as exc:
+            refused.append(f"{type(exc.__cause__).__name__}: {exc.__cause__}")  # the OS's reason
 
     probe = threading.Thread(target=attempt, name="mdot-rt-probe")
     probe.start()
@@ -184,11 +184,7 @@ class ControlLoop:
     def _run(self) -> None:
         try:
             if self.realtime_priority is not None:
-                try:  # pid 0 is the calling thread on Linux
-                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
-                except (OSError, AttributeError) as exc:
-                    raise ConfigError(f"cannot run the control loop at real-time priority "
-                                      f"{self.realtime_priority} (needs Linux and root or CAP_SYS_NICE): {exc}") from exc
+                set_realtime_priority(self.realtime_priority, "the control loop")
             lead = self.lead_s
             while not self._stop.is_set():
                 t_stream = self.next_tick * self.period_s

@@ -118,12 +118,17 @@ class Generator:
             raise ConfigError(f"unknown style {style!r}; {self.source} knows {', '.join(self.styles)}")
         return self.styles.index(style)
 
+    def start_pose(self, style: str, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+        """The pose a dance of ``style`` and ``seed`` starts from: rotations (24, 3, 3), root (3,)."""
+        rot, trans = self.seed_poses[style]
+        k = int(np.random.default_rng(int(seed)).integers(rot.shape[0]))
+        return rot[k], trans[k]
+
     def init(self, style: str, seed: int = 0) -> GeneratorState:
         """A fresh dance in ``style``; ``seed`` picks the start pose and every beat's noise."""
         sid = self._style_id(style)
-        rot, trans = self.seed_poses[style]
-        k = int(np.random.default_rng(int(seed)).integers(rot.shape[0]))
-        model_state = self.model.init_state(rot[k:k + 1].clone(), trans[k:k + 1].clone())
+        rot, trans = self.start_pose(style, seed)
+        model_state = self.model.init_state(rot[None].clone(), trans[None].clone())
         return GeneratorState(model=model_state, style_id=sid, seed=int(seed), beats=0)
 
     def step(self, state: GeneratorState, music: np.ndarray, interval_s: float) -> tuple[GeneratedBeat, GeneratorState]:
@@ -209,11 +214,10 @@ class Generator:
             Frames from time 0 to the last beat, key poses time-warped by slerp.
         """
         rot, trans = self.generate_beats(music_segments, durations, style, seed)
-        start_rot, start_trans = self.seed_poses[style]
-        k = int(np.random.default_rng(int(seed)).integers(start_rot.shape[0]))
+        start_rot, start_trans = self.start_pose(style, seed)
         beat_times = start_s + np.concatenate([[0.0], np.cumsum(durations)])
-        out_r, out_t = retime_beats(rot, trans, beat_times, fps=fps, first_rotations=start_rot[k].numpy(),
-                                    first_translation=start_trans[k].numpy())
+        out_r, out_t = retime_beats(rot, trans, beat_times, fps=fps, first_rotations=start_rot.numpy(),
+                                    first_translation=start_trans.numpy())
         return Motion(out_r, out_t, fps, meta={"style": style, "seed": int(seed), "checkpoint": self.source})
 
 
@@ -288,14 +292,13 @@ def dance_to_beats(frames: np.ndarray, beats_s: np.ndarray, *, generator: Genera
         motion = generator.generate(segments, durations, style, seed, start_s=float(beats[0]), fps=fps)
     else:
         rot, trans = generator.generate_beats(segments, durations, style, seed)
-        start_rot, start_trans = generator.seed_poses[style]
-        k = int(np.random.default_rng(int(seed)).integers(start_rot.shape[0]))  # as Generator.generate
+        start_rot, start_trans = generator.start_pose(style, seed)
         last_key_s = beats[-2] + durations[-1] * (generator.frames_per_beat - 1) / generator.frames_per_beat
         live = PerformanceConfig()
         out_r, out_t = schedule_offline(
             rot, trans, beats, fps=fps, n_frames=int(np.floor(last_key_s * fps)) + 1,
             announce_lead_s=live.lead_s - live.queue_lead_s, control_rate_hz=live.control_rate_hz,
-            idle_rotations=start_rot[k].numpy(), idle_root_translation=start_trans[k].numpy())
+            idle_rotations=start_rot.numpy(), idle_root_translation=start_trans.numpy())
         motion = Motion(out_r, out_t, fps, meta={"style": style, "seed": int(seed), "checkpoint": generator.source})
     motion.meta["beat_lock"] = bool(beat_lock)
     return motion

@@ -12,8 +12,9 @@ their best epoch by a criterion none of them was tuned on.
 
 Runs of one method that end in a near-tie go to a final round: ``python -m training.selection
 --final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
-dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID; ``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the
-ground truth's validation diversity compete (the evaluation issue's target, as a constraint).
+dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID;
+``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the ground truth's validation
+diversity compete (the evaluation issue's target, as a constraint).
 """
 
 from __future__ import annotations
@@ -49,15 +50,13 @@ def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None) -
     checkpoints at least that diverse compete; when none is, all do, and the returned note says so.
     Returns ``(path, note)``.
     """
-    runs = [p for p in table if p != "ground truth"]
-    if min_diversity is None:
-        return min(runs, key=lambda p: table[p].get("fid", np.inf)), RULE
-    floor = min_diversity * table["ground truth"]["diversity"]
-    diverse = [p for p in runs if table[p].get("diversity", -np.inf) >= floor]
-    rule = f"{RULE}, among those with diversity >= {min_diversity:.0%} of the ground truth's ({floor:.2f})"
-    if not diverse:
-        return min(runs, key=lambda p: table[p].get("fid", np.inf)), rule + ": none is, so among all"
-    return min(diverse, key=lambda p: table[p].get("fid", np.inf)), rule
+    runs, rule = [p for p in table if p != "ground truth"], RULE
+    if min_diversity is not None:
+        floor = min_diversity * table["ground truth"]["diversity"]
+        diverse = [p for p in runs if table[p].get("diversity", -np.inf) >= floor]
+        rule = f"{RULE}, among those with diversity >= {min_diversity:.0%} of the ground truth's ({floor:.2f})"
+        runs, rule = (diverse, rule) if diverse else (runs, rule + ": none is, so among all")
+    return min(runs, key=lambda p: table[p].get("fid", np.inf)), rule
 
 
 def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, split: str | Path | None = None,

@@ -336,12 +336,16 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
 
 def net_name(seed: int, tag: str = "") -> str:
     """File name of the network of recipe ``tag`` trained on all the data with ``seed``."""
-    return f"beat_net_{tag + '_' if tag else ''}seed{seed}.npz"
+    from mdot_live.beats import beat_net_file_name
+
+    return beat_net_file_name(seed, tag)
 
 
 def fold_net_name(fold: int, seed: int, tag: str = "") -> str:
     """File name of the network of recipe ``tag`` trained without GTZAN fold ``fold``, with ``seed``."""
-    return f"beat_net_{tag + '_' if tag else ''}fold{fold}_seed{seed}.npz"
+    from mdot_live.beats import beat_net_file_name
+
+    return beat_net_file_name(seed, tag, fold)
 
 
 def main(argv: list[str] | None = None) -> int:
