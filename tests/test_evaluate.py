@@ -312,6 +312,22 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     assert table["epoch_0005.pt"]["fid"] != table["epoch_0010.pt"]["fid"]
     assert "diversity" in table["ground truth"] and json.loads((run / "selection.json").read_text())["chosen"] == sel["chosen"]
     assert load_checkpoint(out).training_state is None
+    # the same scores again, without scoring: with a floor nobody meets, the note says so and the pick stays
+    again = S.select_run(run, cache=None, split=split, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"],
+                         min_diversity=1e6, reuse_scores=True)
+    resel = load_checkpoint(again).metadata["selection"]
+    assert resel["table"] == table and resel["chosen"] == sel["chosen"] and resel["rule"].endswith("so among all")
+    floor = min(table["epoch_0005.pt"]["diversity"], table["epoch_0010.pt"]["diversity"]) / table["ground truth"]["diversity"]
+    more_diverse = max(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["diversity"])
+    resel = load_checkpoint(S.select_run(run, cache=None, split=split, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"],
+                                         min_diversity=floor + 1e-9, reuse_scores=True)).metadata["selection"]
+    assert resel["chosen"] == more_diverse and ">=" in resel["rule"]
+    with pytest.raises(CheckpointError, match="selection.json: scored on"):
+        S.select_run(run, cache=None, split=split, validation=["DANCE_W_1"], reuse_scores=True)
+    tiny_checkpoint(run / "epoch_0015.pt")  # the run went on: its stored scores no longer cover it
+    with pytest.raises(CheckpointError, match="score the run again"):
+        S.select_run(run, cache=None, split=split, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], reuse_scores=True)
+    (run / "epoch_0015.pt").unlink()
     # the final round among near-tied runs: the named files, the larger round, the lowest FID
     val = ["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"]
     import shutil

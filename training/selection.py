@@ -14,7 +14,9 @@ Runs of one method that end in a near-tie go to a final round: ``python -m train
 --final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
 dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID;
 ``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the ground truth's validation
-diversity compete (the evaluation issue's target, as a constraint).
+diversity compete (the evaluation issue's target, as a constraint), in a run's selection as in the
+final round. ``--reuse-scores`` picks a run's checkpoint from the table its ``selection.json`` already
+holds (same validation songs, same checkpoints) instead of scoring it again.
 """
 
 from __future__ import annotations
@@ -105,9 +107,38 @@ def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, 
     return table
 
 
+def _stored_scores(run_dir: Path, paths: Sequence[Path], validation: Sequence[str]) -> dict[str, dict]:
+    """The scores in ``run_dir/selection.json``, keyed like :func:`score_checkpoints`'s table.
+
+    Raises :class:`~mdot_live.errors.CheckpointError` naming the file when it is missing, was scored on
+    other validation songs, or does not cover exactly the run's checkpoints (a run that went on since).
+    """
+    from mdot_live.errors import CheckpointError
+
+    stored = run_dir / "selection.json"
+    try:
+        saved = json.loads(stored.read_text())
+        table, songs = saved["table"], saved["validation_sequences"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise CheckpointError(f"{stored}: no stored scores to reuse ({exc})") from exc
+    if list(songs) != list(validation):
+        raise CheckpointError(f"{stored}: scored on {songs}, not on {list(validation)}; score the run again")
+    names = {p.name for p in paths}
+    if set(table) - {"ground truth"} != names:
+        raise CheckpointError(f"{stored}: scores {sorted(set(table) - {'ground truth'})}, the run holds "
+                              f"{sorted(names)}; score the run again")
+    by_name = {p.name: str(p) for p in paths}
+    return {by_name.get(k, k): v for k, v in table.items()}
+
+
 def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Path | None = None,
-               validation: Sequence[str] = VALIDATION_SEQUENCES, classifier: str | Path | None = None) -> Path:
-    """Score every epoch checkpoint of ``run_dir``, write ``selected.pt`` and ``selection.json``."""
+               validation: Sequence[str] = VALIDATION_SEQUENCES, classifier: str | Path | None = None,
+               min_diversity: float | None = None, reuse_scores: bool = False) -> Path:
+    """Score every epoch checkpoint of ``run_dir``, write ``selected.pt`` and ``selection.json``.
+
+    ``min_diversity``: the diversity floor of :func:`_lowest_fid`. ``reuse_scores``: take the scores
+    from the run's ``selection.json`` (see :func:`_stored_scores`) instead of scoring again.
+    """
     from mdot_live.checkpoint import load_checkpoint, save_checkpoint
     from mdot_live.errors import CheckpointError
 
@@ -116,17 +147,22 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
     if not paths:
         raise CheckpointError(f"{run_dir}: no epoch_NNNN.pt checkpoints to select from")
     t0 = time.time()
-    table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
-    best, _ = _lowest_fid(table)
+    if reuse_scores:
+        table = _stored_scores(run_dir, paths, validation)
+    else:
+        table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
+    best, rule = _lowest_fid(table, min_diversity=min_diversity)
     ckpt = load_checkpoint(best)
     ckpt.training_state = None
     ckpt.metadata = {**ckpt.metadata, "selection": {
-        "rule": RULE, "validation_sequences": list(validation), "chosen": Path(best).name,
+        "rule": rule, "validation_sequences": list(validation), "chosen": Path(best).name,
         "table": {(Path(p).name if p != "ground truth" else p): v for p, v in table.items()}}}
     out = run_dir / "selected.pt"
     save_checkpoint(out, ckpt)
     (run_dir / "selection.json").write_text(json.dumps(ckpt.metadata["selection"], indent=1))
-    print(f"{run_dir}: chose {Path(best).name} (FID {table[best]['fid']:.1f}) of {len(paths)} checkpoints "
+    print(f"{run_dir}: chose {Path(best).name} (FID {table[best]['fid']:.1f}, diversity "
+          f"{table[best]['diversity']:.2f} of the ground truth's {table['ground truth']['diversity']:.2f}; {rule}) "
+          f"of {len(paths)} checkpoints "
           f"in {time.time() - t0:.0f} s -> {out}")
     return out
 
@@ -165,8 +201,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cache", help="prepared data (default: the user cache 'prepared')")
     parser.add_argument("--split", help="split YAML (default: configs/split.yaml)")
     parser.add_argument("--min-diversity", type=float, metavar="FRACTION",
-                        help="with --final: only checkpoints with at least this fraction of the ground truth's "
-                             "validation diversity compete (e.g. 0.9)")
+                        help="only checkpoints with at least this fraction of the ground truth's validation "
+                             "diversity compete (e.g. 0.9), in a run's selection or the final round")
+    parser.add_argument("--reuse-scores", action="store_true",
+                        help="(runs) pick from the scores each run's selection.json holds instead of scoring again")
     args = parser.parse_args(argv)
     if args.final:
         if not args.out:
@@ -174,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         final_round(args.paths, cache=args.cache, split=args.split, out=args.out, min_diversity=args.min_diversity)
         return 0
     for run in args.paths:
-        select_run(run, cache=args.cache, split=args.split)
+        select_run(run, cache=args.cache, split=args.split, min_diversity=args.min_diversity,
+                   reuse_scores=args.reuse_scores)
     return 0
 
 
