@@ -328,6 +328,10 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     with pytest.raises(CheckpointError, match="score the run again"):
         S.select_run(run, cache=None, split=split, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], reuse_scores=True)
     (run / "epoch_0015.pt").unlink()
+    # a scored run folder stands for its candidates: the lowest FID, and the lowest FID with the floor
+    lowest = min(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["fid"])
+    assert [p.name for p in S.run_candidates(run, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], floor=0.0)] == [lowest]
+    assert [p.name for p in S.run_candidates(run, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], floor=1e6)] == [lowest]
     # the final round among near-tied runs: the named files, the larger round, the lowest FID
     val = ["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"]
     import shutil
@@ -342,6 +346,10 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     final = json.loads((tmp_path / "final.json").read_text())
     assert final["round"] == S.FINAL_ROUND and final["chosen"] == str(chosen)
     assert str(chosen) == min(map(str, files), key=lambda k: final["table"][k]["fid"])
+    S.final_round([files[0], run], cache=tmp_path / "cache", split=split, classifier=clf, validation=val,
+                  out=tmp_path / "final2.json")
+    final2 = json.loads((tmp_path / "final2.json").read_text())
+    assert set(final2["table"]) == {"ground truth", str(files[0])} | {str(p) for p in S.run_candidates(run, validation=val)}
 
 
 def test_final_round_rule_with_a_diversity_floor():
@@ -356,3 +364,21 @@ def test_final_round_rule_with_a_diversity_floor():
     assert best == "c.pt" and "90%" in rule and "9.00" in rule
     best, rule = _lowest_fid(table, min_diversity=0.99)  # nobody qualifies: all compete, and the rule says so
     assert best == "a.pt" and rule.endswith("none is, so among all")
+
+
+def test_run_candidates_are_the_lowest_fid_and_the_lowest_fid_above_the_floor(tmp_path):
+    from training import selection as S
+
+    table = {"ground truth": {"fid": 0.3, "diversity": 10.0},
+             "epoch_0005.pt": {"fid": 40.0, "diversity": 9.0},   # diverse enough, worst FID
+             "epoch_0010.pt": {"fid": 30.0, "diversity": 8.6},   # diverse enough (85 % is 8.5)
+             "epoch_0015.pt": {"fid": 20.0, "diversity": 7.0}}   # lowest FID, not diverse
+    for name in table:
+        if name != "ground truth":
+            (tmp_path / name).write_bytes(b"")
+    (tmp_path / "selection.json").write_text(json.dumps({"validation_sequences": ["DANCE_W_3"], "table": table}))
+    names = lambda **kw: [p.name for p in S.run_candidates(tmp_path, validation=["DANCE_W_3"], **kw)]
+    assert names() == ["epoch_0015.pt", "epoch_0010.pt"]
+    assert names(floor=0.88) == ["epoch_0015.pt", "epoch_0005.pt"]
+    assert names(floor=0.5) == ["epoch_0015.pt"]   # the same checkpoint once
+    assert names(floor=0.95) == ["epoch_0015.pt"]  # nobody that diverse: the lowest FID alone

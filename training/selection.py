@@ -12,7 +12,8 @@ their best epoch by a criterion none of them was tuned on.
 
 Runs of one method that end in a near-tie go to a final round: ``python -m training.selection
 --final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
-dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID;
+dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID (a scored run
+folder sends its lowest-FID checkpoint and its lowest-FID one with 85 % of the ground truth's diversity);
 ``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the ground truth's validation
 diversity compete (the evaluation issue's target, as a constraint), in a run's selection as in the
 final round. ``--reuse-scores`` picks a run's checkpoint from the table its ``selection.json`` already
@@ -167,10 +168,31 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
     return out
 
 
+CANDIDATE_FLOOR = 0.85
+"""Diversity floor (fraction of the ground truth's) for a run's second candidate in the final round:
+below the final round's 0.9, because a run's own round (2 dances per song, 5 trials) is noisier."""
+
+
+def run_candidates(run_dir: str | Path, *, validation: Sequence[str] = VALIDATION_SEQUENCES,
+                   floor: float = CANDIDATE_FLOOR) -> list[Path]:
+    """What a run sends to the final round, from its stored scores (:func:`_stored_scores`): its
+    lowest-FID checkpoint and its lowest-FID checkpoint at least ``floor`` as diverse as the ground
+    truth (one path when they coincide or none is that diverse)."""
+    run_dir = Path(run_dir)
+    table = _stored_scores(run_dir, sorted(run_dir.glob("epoch_*.pt"), key=_epoch_of), validation)
+    picks = [_lowest_fid(table)[0]]
+    best, rule = _lowest_fid(table, min_diversity=floor)
+    if not rule.endswith("so among all"):
+        picks.append(best)
+    return [Path(p) for p in dict.fromkeys(picks)]
+
+
 def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: str | Path,
                 split: str | Path | None = None, validation: Sequence[str] = VALIDATION_SEQUENCES,
                 classifier: str | Path | None = None, min_diversity: float | None = None) -> Path:
     """Score near-tied checkpoints (of different runs) in the larger round; the lowest FID wins.
+
+    A run folder among ``paths`` stands for its :func:`run_candidates`.
 
     ``min_diversity``: only checkpoints whose validation diversity is at least this fraction of
     the ground truth's compete (the issue's target is 0.9); see :func:`_lowest_fid`.
@@ -178,6 +200,7 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
     """
     from mdot_live.errors import CheckpointError
 
+    paths = [c for p in paths for c in (run_candidates(p, validation=validation) if Path(p).is_dir() else [p])]
     missing = [str(p) for p in paths if not Path(p).is_file()]
     if missing:
         raise CheckpointError(f"no such checkpoint: {', '.join(missing)}")
@@ -194,7 +217,7 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.selection", description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", help="run folders holding epoch_NNNN.pt checkpoints (with --final: "
-                                                 "checkpoint files)")
+                                                 "checkpoint files, or scored run folders for their candidates)")
     parser.add_argument("--final", action="store_true",
                         help="score the named checkpoint files in the larger final round instead")
     parser.add_argument("--out", help="with --final: where to write the table (JSON)")
