@@ -193,7 +193,7 @@ def main() -> None:
           f"{report.stall_max_ms:.1f} ms"
           + (f"; simulator took {sinks[1].sent} poses, skipped {sinks[1].skipped}" if args.sim else ""))
     for sink in sinks:
-        print(f"  {sink.name} clock process: {sink.due} ticks due, {sink.late_ticks} late wake-ups, {sink.dry_ticks} dry; "
+        print(f"  {sink.name} clock process: {sink.due} ticks due, {sink.late_ticks} late wake-ups, {sink.dry_ticks} dry, {sink.tardy} handed over late; "
               f"hand-over jitter p50 {pct(sink.jitter_s * 1e3, 50):.3f} ms p99 {pct(sink.jitter_s * 1e3, 99):.3f} ms")
 
     truth = music.beat_times_s

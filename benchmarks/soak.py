@@ -61,6 +61,60 @@ def tree_rss_mb(exclude: tuple = ()) -> tuple[float, float]:
     return rss_mb(), sum(rss_mb(c) for c in descendants(os.getpid()) if c not in exclude)
 
 
+def clock_misses(sink, origin_s: float, label: str) -> list[tuple[str, float, float]]:
+    """A clocked sink's ticks not handed over on time as (label, deadline, wake-up) on
+    ``time.perf_counter`` (its clock's origin is ``origin_s``)."""
+    period = sink._period_s
+    return [(f"{label} {kind}", origin_s + k * period, origin_s + k * period + late)
+            for k, kind, late in sink.misses]
+
+
+def print_timeline(perf, report, slow, changes_s: list, probe_stalls: list, extra: list = ()) -> None:
+    """Each live-process wake-up later than the lead, each probe stall and each ``extra`` event
+    ``(label, start, end perf_counter)`` on the stream clock, against the music's tempo changes,
+    the beats announced and the slow calls in its gap."""
+    st = perf.control.stats
+    origin = perf.control.start_wall_s
+    lead = perf.control.lead_s
+    ready = np.array([b.ready_s for b in report.beats])
+    beat_t = np.array([b.time_s for b in report.beats])
+    intervals = np.array([b.interval_s for b in report.beats])
+    changes = np.asarray(changes_s)
+    events = [("control", at - d, at) for d, at in zip(st.stalls_s, st.stall_at_s) if d > lead]
+    events += [("probe", s.at_s - s.gap_ms / 1e3, s.at_s) for s in probe_stalls]
+    events += list(extra)
+    print(f"timeline (stream s; wall clock UTC); tempo changes at {', '.join(f'{c:.1f}' for c in changes) or 'none'}")
+    for who, t0, t1 in sorted(events, key=lambda e: e[1]):
+        s0, s1 = t0 - origin, t1 - origin
+        utc = time.strftime("%H:%M:%S", time.gmtime(time.time() - (time.perf_counter() - t1)))
+        near = f"{s0 - changes[np.abs(changes - s0).argmin()]:+.1f} s from a tempo change" if changes.size else ""
+        j = int(np.searchsorted(ready, s0))
+        around = [i for i in (j - 1, j) if 0 <= i < len(ready)]
+        beats = "; ".join(f"beat {i} at {beat_t[i]:.2f} (interval {intervals[i] * 1e3:.0f} ms) ready {ready[i]:.2f}"
+                          for i in around)
+        calls = ", ".join(f"{name} {1e3 * (c1 - c0):.1f} ms at {c0 - origin:+.3f}"
+                          for c0, c1, name in slow.around(t0 - 0.05, t1))
+        print(f"  {who:14s} {s0:8.3f}-{s1:8.3f} s ({1e3 * (t1 - t0):5.1f} ms, {utc}, perf_counter {t0:.3f}) {near}; {beats}; "
+              f"slow calls: {calls or 'none'}")
+    # The music's tempo changes: what the live process did around each (tracker re-locking, the
+    # scheduler re-planning, the model): its longest calls and late wake-ups within 5 s of it.
+    wake = [(at - origin, d) for d, at in zip(st.stalls_s, st.stall_at_s)]
+    for c in changes:
+        near = [(name, 1e3 * (c1 - c0)) for c0, c1, name in slow.calls if abs(c0 - origin - c) <= 5.0]
+        longest: dict = {}
+        for name, ms in near:
+            longest[name] = max(longest.get(name, 0.0), ms)
+        late = [1e3 * d for a, d in wake if abs(a - c) <= 5.0]
+        print(f"tempo change at {c:.1f} s, within 5 s: control wake-ups a period or more late: {len(late)}"
+              + (f" (longest {max(late):.1f} ms)" if late else "") + "; longest calls (5 ms or more): "
+              + (", ".join(f"{n} {ms:.1f} ms" for n, ms in sorted(longest.items())) or "none"))
+    per_name: dict = {}
+    for c0, c1, name in slow.calls:
+        per_name.setdefault(name, []).append(1e3 * (c1 - c0))
+    for name, d in sorted(per_name.items()):
+        print(f"slow calls (5 ms or more) {name}: {len(d)}, max {max(d):.1f} ms")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--duration-s", type=float, default=600.0)
@@ -71,7 +125,10 @@ def main() -> None:
     p.add_argument("--sim", action="store_true", help="also drive the simulator (in its own process)")
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
     p.add_argument("--probe", action="store_true",
-                   help="log garbage collections and the context of each live-process stall (stall_probe.py)")
+                   help="log garbage collections, slow calls and the context of each live-process stall "
+                        "(stall_probe.py), each stall against the music's tempo changes and the beats")
+    p.add_argument("--tempo-change-s", type=float, default=120.0,
+                   help="the music changes tempo every this many seconds (default 120)")
     args = p.parse_args()
 
     from latency import load_generator, null_process
@@ -87,9 +144,15 @@ def main() -> None:
     gen, label = load_generator(args)
     fc = gen.feature_config
     # A long piece with tempo changes every two minutes (120, 126, 112, ... BPM).
-    tempi = [(120.0 * k, bpm) for k, bpm in enumerate([120.0, 126.0, 112.0, 124.0, 118.0])]
+    bpms = [120.0, 126.0, 112.0, 124.0, 118.0]
+    n_changes = int(args.duration_s // args.tempo_change_s) + 1
+    tempi = [(args.tempo_change_s * k, bpms[k % len(bpms)]) for k in range(n_changes)]
     music = synth_music(bpm=tempi, meter=4, duration_s=args.duration_s, sr=fc.sr, start_s=0.5)
-    print(f"generator: {label}; {args.duration_s:.0f} s of music in real time; control {args.rate:g} Hz, "
+    # Stream time of the first beat at each new tempo.
+    beat_s = music.beat_times_s
+    changes_s = [float(beat_s[np.searchsorted(beat_s, t - 1e-9)]) for t, _ in tempi[1:] if t < beat_s[-1]]
+    print(f"generator: {label}; {args.duration_s:.0f} s of music in real time (tempo changes at "
+          f"{', '.join(f'{c:.1f}' for c in changes_s) or 'none'} s); control {args.rate:g} Hz, "
           f"priority {args.realtime_priority or 'normal'}; simulator {'on' if args.sim else 'off'}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
@@ -127,10 +190,18 @@ def main() -> None:
 
     starter = threading.Thread(target=start_bare, daemon=True)
     starter.start()
-    probe = None
+    probe = slow = None
     if args.probe:
-        from stall_probe import StallProbe
+        from stall_probe import SlowCalls, StallProbe
 
+        slow = SlowCalls(min_ms=5.0)
+        slow.wrap(perf, "_process", "worker: block (features, tracker, model step, scheduler push)")
+        slow.wrap(perf.scheduler, "push", "worker: scheduler push")
+        slow.wrap(perf.generator, "step", "worker: model step")
+        slow.wrap(perf.tracker, "push", "worker: tracker")
+        slow.wrap(perf.scheduler, "pose_at", "control: scheduler pose_at")
+        for i, sink in enumerate(sinks):
+            slow.wrap(sink, "send", f"control: {type(sink).__name__} send")
         probe = StallProbe().start()
     report = perf.run()
     if probe is not None:
@@ -151,7 +222,7 @@ def main() -> None:
           f"jitter p50 {report.jitter_p50_ms:.3f} ms p99 {report.jitter_p99_ms:.3f} ms; "
           f"load average at the end {os.getloadavg()[0]:.1f}")
     print(f"baseline, the same minutes: a bare clock process (null sink, fed 0.5 s ahead): {bare.late_ticks} late "
-          f"wake-ups in {bare.due} ticks ({bare.dry_ticks} dry); jitter p50 "
+          f"wake-ups in {bare.due} ticks ({bare.dry_ticks} dry, {bare.tardy} handed over late); jitter p50 "
           f"{np.percentile(bare.jitter_s, 50) * 1e3:.3f} ms p99 {np.percentile(bare.jitter_s, 99) * 1e3:.3f} ms")
     st = perf.control.stats
     stalls = np.asarray(st.stalls_s) * 1e3
@@ -166,6 +237,10 @@ def main() -> None:
               + (", ".join(f"{v:.1f} ms at {a:.1f} s" for a, v in long) or "none"))
         for line in probe.summary(since=getattr(perf.control, "start_wall_s", 0.0)):
             print(line)
+        extra = clock_misses(bare, bare_loop.start_wall_s, "bare clock")
+        if args.sim:
+            extra += clock_misses(sinks[1], perf.control.start_wall_s, "sim clock")
+        print_timeline(perf, report, slow, changes_s, probe.stalls, extra)
     after = t >= 60.0
     for label, m in (("process tree", own + kids), ("live process", own), ("children", kids)):
         if not after.any():
@@ -182,7 +257,8 @@ def main() -> None:
     if args.sim:
         bg = sinks[1]
         print(f"simulator clock (own process): {bg.due} ticks due, {bg.late_ticks} late wake-ups, {bg.dry_ticks} dry "
-              f"(no pose queued in time); simulator (own process): {bg.sent} poses simulated, {bg.skipped} skipped "
+              f"(no pose queued within the period), {bg.tardy} queued after their deadline and handed over late "
+              f"within the period; simulator (own process): {bg.sent} poses simulated, {bg.skipped} skipped "
               f"(it was busy)")
 
 if __name__ == "__main__":

@@ -18,7 +18,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-__all__ = ["Stall", "StallProbe"]
+import numpy as np
+
+__all__ = ["SlowCalls", "Stall", "StallProbe"]
 
 
 def _cpu_jiffies() -> tuple[int, int]:
@@ -135,3 +137,124 @@ class StallProbe:
                      f"control loop from {since - self.t0:.1f} s)")
         lines += ["  " + s.describe(self.t0) for s in self.stalls]
         return lines
+
+
+class SlowCalls:
+    """Logs the calls of chosen methods that take ``min_ms`` or more: (start, end perf_counter, name).
+
+    :meth:`wrap` replaces ``obj.attr`` by a timed wrapper on that instance (a benchmark's probe,
+    never the product's code path).
+    """
+
+    def __init__(self, *, min_ms: float = 5.0) -> None:
+        self.min_s = min_ms / 1e3
+        self.calls: list[tuple[float, float, str]] = []
+
+    def wrap(self, obj, attr: str, name: str) -> None:
+        inner = getattr(obj, attr)
+        calls, min_s = self.calls, self.min_s
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                t1 = time.perf_counter()
+                if t1 - t0 >= min_s:
+                    calls.append((t0, t1, name))
+
+        setattr(obj, attr, timed)
+
+    def around(self, start_s: float, end_s: float) -> list[tuple[float, float, str]]:
+        """The logged calls overlapping ``[start_s, end_s]``."""
+        return [c for c in self.calls if c[1] >= start_s and c[0] <= end_s]
+
+
+def machine_freezes(duration_s: float, *, period_s: float = 0.001, late_s: float = 0.01,
+                    priority: int | None = None) -> tuple[list[tuple[float, float]], float, int]:
+    """Sleep ``period_s`` at a time for ``duration_s`` (``SCHED_FIFO`` at ``priority`` when given)
+    and keep every wake-up ``late_s`` or more after its deadline: ``(deadline, wake-up)`` on
+    ``time.perf_counter``; also the CPU steal over the run (ms, all CPUs) and the wake-ups made.
+
+    Doing nothing but sleep, such a thread is late only when the machine did not run it: another
+    task of higher priority (none, under SCHED_FIFO) or the virtual machine itself not running.
+    """
+    from mdot_live.clock_process import set_realtime_priority
+
+    if priority:
+        set_realtime_priority(priority, "the freeze probe")
+    tick_ms = 1000.0 / os.sysconf("SC_CLK_TCK")
+    steal0 = _cpu_jiffies()[0]
+    start = time.perf_counter()
+    late, k = [], 0
+    while True:
+        k += 1
+        deadline = start + k * period_s
+        if deadline - start > duration_s:
+            break
+        left = deadline - time.perf_counter()
+        if left > 0:
+            time.sleep(left)
+        now = time.perf_counter()
+        if now - deadline >= late_s:
+            late.append((deadline, now))
+            k = int((now - start) / period_s)  # skip, don't bunch
+    return late, (_cpu_jiffies()[0] - steal0) * tick_ms, k
+
+
+def machine_silences(timehist_path: str, min_gap_s: float = 0.02) -> list[tuple[float, float]]:
+    """Intervals of ``min_gap_s`` or more in which no CPU switched or woke any task, from the text
+    of ``perf sched timehist -w`` (recorded with ``-k CLOCK_MONOTONIC``: ``time.perf_counter``'s
+    clock). With timers due every few milliseconds (the clocks, the interpreter's switch
+    interval), such a silence means the kernel itself did not run: the virtual machine was stopped."""
+    stamps = []
+    with open(timehist_path) as fh:
+        for line in fh:
+            head = line.split(None, 1)
+            if head:
+                try:
+                    stamps.append(float(head[0]))
+                except ValueError:
+                    continue
+    t = np.sort(np.asarray(stamps))
+    gaps = np.flatnonzero(np.diff(t) >= min_gap_s)
+    return [(float(t[i]), float(t[i + 1])) for i in gaps]
+
+
+def main() -> None:
+    import argparse
+
+    p = argparse.ArgumentParser(description="Freezes of the whole machine: a real-time sleeper's late wake-ups.")
+    p.add_argument("--duration-s", type=float, default=60.0)
+    p.add_argument("--late-ms", type=float, default=10.0)
+    p.add_argument("--realtime-priority", type=int, default=None)
+    p.add_argument("--grid-ms", type=float, default=100.0,
+                   help="print each wake-up's phase modulo this (a host's CPU-bandwidth period)")
+    p.add_argument("--perf-timehist", default=None,
+                   help="instead: list the whole-machine silences in this `perf sched timehist -w` text")
+    args = p.parse_args()
+    if args.perf_timehist:
+        silences = machine_silences(args.perf_timehist, args.late_ms / 1e3)
+        print(f"{len(silences)} intervals of {args.late_ms:g} ms or more with no task switched or woken on any CPU")
+        for a, b in silences:
+            print(f"  {a:.3f}-{b:.3f} ({1e3 * (b - a):.1f} ms), ends at phase {1e3 * (b % (args.grid_ms / 1e3)):.1f} ms "
+                  f"of {args.grid_ms:g}")
+        return
+    late, steal_ms, n = machine_freezes(args.duration_s, late_s=args.late_ms / 1e3,
+                                        priority=args.realtime_priority)
+    grid = args.grid_ms / 1e3
+    print(f"{n} wake-ups over {args.duration_s:g} s (1 ms sleeps, priority {args.realtime_priority or 'normal'}); "
+          f"load average {os.getloadavg()[0]:.1f}; CPU steal {steal_ms:.0f} ms; "
+          f"{len(late)} wake-ups {args.late_ms:g} ms or more late")
+    for deadline, now in late:
+        print(f"  at {deadline:.3f} s: {1e3 * (now - deadline):5.1f} ms late; woke at phase "
+              f"{1e3 * (now % grid):5.1f} ms of {args.grid_ms:g}")
+    if late:
+        phases = np.array([now % grid for _, now in late])
+        ang = np.exp(2j * np.pi * phases / grid)
+        print(f"wake-up phases modulo {args.grid_ms:g} ms: circular spread {1 - abs(ang.mean()):.2f} "
+              f"(0: all alike, ~1: uniform)")
+
+
+if __name__ == "__main__":
+    main()

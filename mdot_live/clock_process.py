@@ -18,14 +18,20 @@ import numpy as np
 
 from mdot_live.errors import ConfigError
 
-__all__ = ["SlotWriter", "clock_main", "error_message", "run_clock", "set_realtime_priority", "wait_for_bell"]
+__all__ = ["N_COUNTERS", "SlotWriter", "clock_main", "error_message", "run_clock", "set_realtime_priority",
+           "wait_for_bell"]
 
 # Shared counters (int64). The sink's: the slot's sequence (2 per pose, odd while written),
 # closing, poses sent by the sink, poses skipped (overwritten before the sink's process took them).
 # The clock's: closing, poses handed over, ticks skipped because a hand-over ran past the next
 # deadline, the clock is set, the first and the last tick queued (-1: none), ticks due, ticks the
-# clock woke a whole period or more late for, ticks whose pose was not queued by their deadline.
-SEQ, CLOSING, SENT, SKIPPED, CLOCK, FIRST, LAST, DUE, LATE, DRY = range(10)
+# clock woke a whole period or more late for, ticks whose pose was not queued within a period of
+# their deadline, poses handed over late because they were queued after their deadline (within the
+# period: the live process was behind its lead, the sink still got them).
+SEQ, CLOSING, SENT, SKIPPED, CLOCK, FIRST, LAST, DUE, LATE, DRY, TARDY = range(11)
+N_COUNTERS = 11
+QUEUE_POLL_S = 0.0005
+"""How often the clock looks for a pose not queued by its deadline (until a period after it)."""
 JITTER_CAPACITY = 60_000
 
 
@@ -81,27 +87,46 @@ def clock_main(ring, cstate, cbell, slot_args, conn) -> None:
     """The clock process: hand each queued pose to the sink's slot when it is due."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     jitter: deque = deque(maxlen=JITTER_CAPACITY)
+    misses: deque = deque(maxlen=JITTER_CAPACITY)
     conn.send(("ready", os.getpid()))
     try:
-        run_clock(SlotWriter(*slot_args), ring, cstate, cbell, os.getppid(), jitter)
-        message: tuple = ("closed", list(jitter))
+        run_clock(SlotWriter(*slot_args), ring, cstate, cbell, os.getppid(), jitter, misses)
+        message: tuple = ("closed", list(jitter), list(misses))
     except BaseException as exc:
         message = error_message(exc)
     conn.send(message)
 
 
-def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: deque) -> None:
+def _wait_queued(state, k: int, until_s: float, parent_pid: int, clock, sleep) -> bool:
+    """Look every QUEUE_POLL_S for tick ``k`` to be queued, until ``until_s``; False when it was
+    not (time up, closing, or the parent gone)."""
+    while int(state[LAST]) < k:
+        left = until_s - clock()
+        if left <= 0 or state[CLOSING] or os.getppid() != parent_pid:
+            return int(state[LAST]) >= k
+        sleep(min(left, QUEUE_POLL_S))
+    return True
+
+
+def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: deque,
+              misses: deque | None = None, *, clock=time.perf_counter, sleep=time.sleep) -> None:
     """Hand tick ``k``'s queued pose over at ``start + k * period`` from the first tick queued
     until closing and nothing is left.
 
     ``ring = (poses, tags, times, clock)``: slot ``k % n`` holds tick ``k``'s pose when its tag is
     ``k`` (the parent writes the tag last, after -1 while it writes); ``clock`` is ``(start_wall_s,
-    period_s, realtime priority or 0)``. Counted per tick: due; late (woke a whole period or more
-    after the deadline: skipped, not bunched); dry (no pose queued for it by then); skipped (the
-    previous hand-over ran past this deadline). ``jitter`` gets each hand-over's delay after its
-    deadline.
+    period_s, realtime priority or 0)``. A pose not queued by its deadline (the live process more
+    than its lead behind) is waited for until the next deadline and handed over as soon as it is
+    queued: the sink (a servo) gets it late but within the period, as it would have from a live
+    process sending it itself. Counted per tick: due; late (woke a whole period or more after the
+    deadline: skipped, not bunched); dry (no pose queued for it within the period); tardy (handed
+    over late because it was queued late); skipped (the previous hand-over ran past this
+    deadline). ``jitter`` gets each hand-over's delay after its deadline; ``misses`` (optional)
+    ``(tick, "late" | "dry" | "skipped", seconds after its deadline)`` for each tick not handed
+    over (a late wake-up's first missed tick, with how late it woke). ``clock`` and ``sleep`` are
+    ``time.perf_counter`` and ``time.sleep`` (replaceable for tests).
     """
-    poses, tags, times, clock = ring
+    poses, tags, times, clock_values = ring
     poses = np.frombuffer(poses, dtype=np.float32).reshape(len(tags), -1)
     rot = poses.shape[1] - 3
     tags = np.frombuffer(tags, dtype=np.int64)
@@ -110,34 +135,44 @@ def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: de
     while not (state[CLOCK] and state[FIRST] >= 0):
         if state[CLOSING] or not wait_for_bell(bell, parent_pid):
             return
-    start, period, priority = float(clock[0]), float(clock[1]), int(clock[2])
+    start, period, priority = float(clock_values[0]), float(clock_values[1]), int(clock_values[2])
     if priority:
         set_realtime_priority(priority, "the clock process")
     k = int(state[FIRST])
     while True:
         deadline = start + k * period
-        left = deadline - time.perf_counter()
+        left = deadline - clock()
         slept = left > 0
         while left > 0:
-            time.sleep(min(left, 0.25))
+            sleep(min(left, 0.25))
             if os.getppid() != parent_pid:
                 return
-            left = deadline - time.perf_counter()
-        late = time.perf_counter() - deadline
+            left = deadline - clock()
+        late = clock() - deadline
         if late >= period:  # missed at least one deadline: skip, don't bunch
             missed = int(late // period)
+            if misses is not None:
+                misses.append((k, "late" if slept else "skipped", late))
             state[LATE if slept else SKIPPED] += missed
             state[DUE] += missed
             k += missed
+            deadline += missed * period
             late -= missed * period
         closing = bool(state[CLOSING])  # read before the queue: a pose queued before close is sent
+        tardy = False
         if k > int(state[LAST]):
             if closing:
                 return
-            state[DUE] += 1
-            state[DRY] += 1
-            k += 1
-            continue
+            if not _wait_queued(state, k, deadline + period, parent_pid, clock, sleep):
+                if state[CLOSING] or os.getppid() != parent_pid:
+                    return
+                state[DUE] += 1
+                state[DRY] += 1
+                if misses is not None:
+                    misses.append((k, "dry", clock() - deadline))
+                k += 1
+                continue
+            tardy, late = True, clock() - deadline
         state[DUE] += 1
         slot = k % n
         if int(tags[slot]) == k:
@@ -145,8 +180,11 @@ def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: de
             if int(tags[slot]) == k:  # not overwritten while copied
                 writer.send(pose[:rot], pose[rot:], t)
                 state[SENT] += 1
+                state[TARDY] += tardy
                 jitter.append(max(late, 0.0))
                 k += 1
                 continue
         state[DRY] += 1  # the parent was too late for this tick (it skipped it)
+        if misses is not None:
+            misses.append((k, "dry", late))
         k += 1

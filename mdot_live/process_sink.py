@@ -47,8 +47,8 @@ from typing import Callable
 
 import numpy as np
 
-from mdot_live.clock_process import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, SENT, SEQ, SKIPPED, SlotWriter,
-                                     clock_main, error_message, wait_for_bell)
+from mdot_live.clock_process import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, N_COUNTERS, SENT, SEQ, SKIPPED,
+                                     TARDY, SlotWriter, clock_main, error_message, wait_for_bell)
 from mdot_live.errors import MdotError
 from mdot_live.sinks import POSE_ROW
 from mdot_live.skeleton import NUM_JOINTS
@@ -174,11 +174,16 @@ class ProcessSink:
         Poses the child's sink received; poses it had no time for (overwritten by a newer one
         before the sink's process was free, or, clocked, ticks the clock skipped because a
         hand-over ran past the next deadline).
-    due, late_ticks, dry_ticks, underruns : int
+    due, late_ticks, dry_ticks, underruns, tardy : int
         Clocked only: ticks due since the first pose queued; ticks the clock woke a whole period or
-        more late for (skipped); ticks whose pose was not queued by their deadline; the two together.
+        more late for (skipped); ticks whose pose was not queued within a period of their deadline;
+        the two together; poses queued after their deadline but within the period, handed over
+        then (late, not lost).
     jitter_s : np.ndarray
         Clocked only, after :meth:`close`: each hand-over's delay after its deadline, seconds.
+    misses : list of (int, str, float)
+        Clocked only, after :meth:`close`: ``(tick, "late" | "dry" | "skipped", seconds after its
+        deadline)`` for each tick not handed over on time (a late wake-up: its first tick).
     pid, clock_pid : int or None
         The sink's and the clock's process ids while they run.
     """
@@ -196,6 +201,7 @@ class ProcessSink:
         self.clocked = bool(clocked)
         self.ring_slots = int(ring_slots)
         self.jitter_s = np.zeros(0)
+        self.misses: list[tuple[int, str, float]] = []
         self.pid: int | None = None
         self.clock_pid: int | None = None
         self._sink: _Child | None = None
@@ -232,6 +238,12 @@ class ProcessSink:
     @property
     def dry_ticks(self) -> int:
         return self._count(DRY, clock=True) if self.clocked else 0
+
+    @property
+    def tardy(self) -> int:
+        """Clocked: poses handed over after their deadline, within the period, because the live
+        process queued them late (not underruns: the sink got them)."""
+        return self._count(TARDY, clock=True) if self.clocked else 0
 
     @property
     def underruns(self) -> int:
@@ -299,7 +311,7 @@ class ProcessSink:
             return self
         ctx = mp.get_context("spawn")
         row, time_s = ctx.RawArray("f", POSE_ROW), ctx.RawValue("d", 0.0)
-        self._state = ctx.RawArray("q", DRY + 1)
+        self._state = ctx.RawArray("q", N_COUNTERS)
         self._bell = ctx.Semaphore(0)
         self._final = None
         self._sink = self._start(ctx, _sink_child, (self.factory, self.kwargs, row, time_s, self._state, self._bell),
@@ -316,7 +328,7 @@ class ProcessSink:
         self._ring_times = np.frombuffer(ring[2], dtype=np.float64)
         self._clock_values = ring[3]
         self._period_s: float | None = None
-        self._cstate = ctx.RawArray("q", DRY + 1)
+        self._cstate = ctx.RawArray("q", N_COUNTERS)
         self._cstate[FIRST] = self._cstate[LAST] = -1
         self._cbell = ctx.Semaphore(0)
         try:
@@ -401,6 +413,7 @@ class ProcessSink:
                 errors[child.label] = message
             elif child is self._clock:
                 self.jitter_s = np.asarray(message[1], dtype=np.float64)
+                self.misses = [(int(k), str(kind), float(late)) for k, kind, late in message[2]]
         sink_label = self._sink.label
         self._shutdown(kill=False)
         if errors:  # the sink's own error first: it says what went wrong
@@ -424,7 +437,7 @@ class ProcessSink:
     def _shutdown(self, *, kill: bool) -> None:
         """Forget the children (exited, or killed when ``kill``), keeping their final counts."""
         self._final = ([int(v) for v in self._state],
-                       [int(v) for v in self._cstate] if self.clocked and hasattr(self, "_cstate") else [0] * (DRY + 1))
+                       [int(v) for v in self._cstate] if self.clocked and hasattr(self, "_cstate") else [0] * N_COUNTERS)
         for child in (self._clock, self._sink):
             if child is not None:
                 if kill and child.proc.exitcode is None:

@@ -230,3 +230,106 @@ def test_ticks_after_the_control_loop_stopped_are_not_dry(tmp_path):
         loop.stop()
         time.sleep(0.5)  # the sink stays open a while (another sink closing first, say)
     assert sink.dry_ticks == 0 and sink.due == sink.sent + sink.skipped + sink.late_ticks >= 20
+
+
+class FakeTime:
+    """A clock for :func:`run_clock` that only moves when it sleeps; ``at`` runs the parent's
+    actions (queueing a pose, closing) once their time has come."""
+
+    def __init__(self, actions):
+        self.t = 0.0
+        self.actions = sorted(actions, key=lambda a: a[0])
+
+    def clock(self):
+        return self.t
+
+    def sleep(self, seconds):
+        self.t += seconds
+        while self.actions and self.actions[0][0] <= self.t + 1e-12:
+            self.actions.pop(0)[1]()
+
+
+class Handed:
+    """The writer side: records which tick's pose was handed over, and when."""
+
+    def __init__(self, fake, period):
+        self.fake, self.period, self.sent = fake, period, []
+
+    def send(self, rotations, root_translation, time_s):
+        self.sent.append((round(time_s / self.period), self.fake.t))
+
+
+def run_fake_clock(queue_at, *, period=0.02, close_at, slots=16):
+    """Run the clock loop in this process on a fake clock: tick ``k`` is queued at ``queue_at[k]``
+    (seconds; ticks not in it never are), closing at ``close_at``. Returns (handed over (tick,
+    time), counters, misses)."""
+    from collections import deque
+
+    from mdot_live.clock_process import CLOCK, CLOSING, FIRST, LAST, N_COUNTERS, run_clock
+
+    poses = np.zeros((slots, 24 * 9 + 3), np.float32)
+    tags = np.full(slots, -1, np.int64)
+    times = np.zeros(slots)
+    clock_values = np.array([0.0, period, 0.0])
+    state = np.zeros(N_COUNTERS, np.int64)
+    state[FIRST] = state[LAST] = -1
+
+    def queue(k):
+        def act():
+            tags[k % slots] = -1
+            poses[k % slots, -3:] = (0.0, 0.9, float(k))
+            times[k % slots] = k * period
+            tags[k % slots] = k
+            state[LAST] = max(state[LAST], k)
+            if state[FIRST] < 0:
+                state[FIRST] = k
+        return act
+
+    def close():
+        state[CLOSING] = 1
+
+    fake = FakeTime([(t, queue(k)) for k, t in queue_at.items()] + [(close_at, close)])
+    fake.sleep(0.0)  # what is queued at time 0
+    state[CLOCK] = 1
+    writer, jitter, misses = Handed(fake, period), deque(), deque()
+    run_clock(writer, (poses, tags, times, clock_values), state, None, os.getppid(), jitter, misses,
+              clock=fake.clock, sleep=fake.sleep)
+    return writer.sent, state, list(misses)
+
+
+def test_a_pose_queued_after_its_deadline_but_within_the_period_is_handed_over_late_not_dropped():
+    from mdot_live.clock_process import DRY, DUE, LATE, SENT, TARDY
+
+    period = 0.02
+    queue_at = {k: 0.0 for k in range(5)}
+    # The live process 12 ms behind the deadline of tick 5, then it catches up (in order, as it queues).
+    queue_at.update({k: 5 * period + 0.012 for k in range(5, 10)})
+    sent, state, misses = run_fake_clock(queue_at, period=period, close_at=9.5 * period)
+    assert [k for k, _ in sent] == list(range(10))  # every tick reached the sink, in order
+    assert abs(sent[5][1] - (5 * period + 0.012)) <= 0.001  # tick 5 as soon as it was queued
+    assert all(t >= k * period - 1e-12 for k, t in sent)  # none early
+    assert state[DRY] == 0 and state[LATE] == 0 and state[TARDY] == 1 and state[SENT] == 10
+    assert state[DUE] == 10 and misses == []
+
+
+def test_a_pose_not_queued_within_the_period_is_dry_and_the_clock_keeps_its_deadlines():
+    from mdot_live.clock_process import DRY, DUE, SENT, TARDY
+
+    period = 0.02
+    queue_at = {k: 0.0 for k in range(5)}
+    queue_at.update({5: 6 * period + 0.001, 6: 6 * period + 0.001})  # tick 5 came a period too late
+    queue_at.update({k: 6 * period + 0.001 for k in range(7, 10)})
+    sent, state, misses = run_fake_clock(queue_at, period=period, close_at=9.5 * period)
+    assert [k for k, _ in sent] == [0, 1, 2, 3, 4, 6, 7, 8, 9]  # tick 5 lost, 6 handed over at once
+    assert state[DRY] == 1 and state[DUE] == 10 and state[SENT] == 9 and state[TARDY] == 1
+    assert [(k, kind) for k, kind, _ in misses] == [(5, "dry")]
+    assert all(t <= k * period + 0.0015 for k, t in sent if k != 6) and sent[5][1] <= 6 * period + 0.0015
+
+
+def test_the_clock_stops_waiting_for_a_pose_when_the_parent_closes():
+    from mdot_live.clock_process import DRY, SENT
+
+    period = 0.02
+    sent, state, misses = run_fake_clock({k: 0.0 for k in range(3)}, period=period, close_at=3 * period + 0.005)
+    assert [k for k, _ in sent] == [0, 1, 2] and state[SENT] == 3
+    assert state[DRY] == 0 and misses == []  # closing is not an underrun
