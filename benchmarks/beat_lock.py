@@ -28,6 +28,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -220,6 +221,9 @@ def main() -> None:
     p.add_argument("--latency-s", type=float, default=None,
                    help="the online tracker's latency_s (its beat times are the frame stamps less this; default: its own)")
     p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
+    p.add_argument("--tracker-kwargs", type=json.loads, default={},
+                   help='JSON of further OnlineBeatTracker settings for every live column, e.g. '
+                        '\'{"soft_window_frames": null}\' (a baseline in the same run)')
     p.add_argument("--report", type=Path, default=None,
                    help="prepared cache's report.json (style beat intervals; default: <cache>/prepared/report.json)")
     args = p.parse_args()
@@ -240,7 +244,7 @@ def main() -> None:
     unknown = set(keys) - set(COLUMNS)
     if unknown:
         p.error(f"unknown columns {sorted(unknown)}")
-    print(f"checkpoint {gen.source}; tracker {args.tracker}, lead {lead_s:.2f} s; beat matching (paper 5.6) "
+    print(f"checkpoint {gen.source}; tracker {args.tracker} {json.dumps(args.tracker_kwargs)}, lead {lead_s:.2f} s; beat matching (paper 5.6) "
           f"minus chance, within the reference beats' span; reference beats at the style's level")
     print(f"{'song':12s} {'style':8s} " + " ".join(f"{COLUMNS[k][0]:>19s}" for k in keys)
           + "   tracker F / offset per live column; reference")
@@ -257,11 +261,12 @@ def main() -> None:
                 res[key] = score(offline_motion(y, sr, gen, style, ref, args.seed, beat_lock=lock), ref, span)
                 continue
             bpm = style_tempo_prior_bpm(gen, style) if prior else 120.0
-            kwargs = None
+            kwargs = {"tempo_prior_bpm": bpm, "tempo_prior_octaves": args.prior_octaves if prior else 1.0}
             if prior == "style":  # the beat tracker's own settings for a known style
                 from mdot_live.beats import style_tracker_settings
 
                 kwargs = style_tracker_settings(gen.beat_interval_hint_s(style))
+            kwargs.update(args.tracker_kwargs)
             motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed,
                                       lead_s=args.alt_lead_s if key == "alt_lead" else lead_s,
                                       activation=args.tracker, given_beats=ref if given else None, tempo_prior_bpm=bpm,

@@ -20,7 +20,9 @@ Pipeline, one feature frame (50 fps) at a time, never looking ahead:
 3. Prediction: the most probable state gives the frames until its next beat and the interval;
    when the beat is ``lead_frames`` or fewer frames away (0: it falls in the current frame) the
    tracker commits to it and emits a :class:`BeatEvent` with the predicted time, the stream time at
-   emission, the predicted interval to the following beat and a confidence. A beat the most
+   emission, the predicted interval to the following beat and a confidence. The time and interval
+   are posterior means over the states near the most probable one, so they are not held to the
+   frame grid (a 34.5-frame beat is not announced 34 and 35 frames apart in turn). A beat the most
    probable state jumped across (it is now at most ``late_frames`` past it) is announced late.
    For music of a known style, :func:`style_tracker_settings` narrows the tempo prior to the
    style's beat interval.
@@ -457,6 +459,7 @@ class _TempoPhaseFilter:
         self.n_states = n
         self.position = np.concatenate([np.arange(s) for s in sizes])
         self.interval_of = np.repeat(sizes, sizes)
+        self._to_go = ((self.interval_of - self.position) % self.interval_of).astype(np.float64)
         # Beat membership of each position: the first T/λ_obs positions (fractional at the edge),
         # so every tempo has the same share of beat states and none is favoured in quiet passages.
         self.beat_weight = np.clip(self.interval_of / observation_lambda - self.position, 0.0, 1.0)
@@ -516,6 +519,20 @@ class _TempoPhaseFilter:
         s = int(np.argmax(self.alpha))
         interval = int(self.interval_of[s])
         return (interval - int(self.position[s])) % interval, interval
+
+    def mean_beat_near(self, frames_to_beat: int, window_frames: float) -> tuple[float, float]:
+        """Posterior mean of (frames to the beat, interval in frames) over the states whose nearest
+        beat (the next one, or the one just passed, as a negative count) is within ``window_frames``
+        of ``frames_to_beat``; ``(frames_to_beat, nan)`` when no state is (cannot happen for the
+        most probable state's own value)."""
+        ahead = self._to_go
+        behind = ahead - self.interval_of
+        d = np.where(np.abs(ahead - frames_to_beat) <= np.abs(behind - frames_to_beat), ahead, behind)
+        w = self.alpha * (np.abs(d - frames_to_beat) <= window_frames)
+        total = float(w.sum())
+        if total <= 0.0:
+            return float(frames_to_beat), float("nan")
+        return float(w @ d) / total, float(w @ self.interval_of) / total
 
 
 # ---------------------------------------------------------------------------------------------
@@ -672,6 +689,13 @@ class OnlineBeatTracker:
         ``m_t = max(miss_probability, weak_miss_probability * max(0, 1 - peak_t / weak_peak))``
         with ``peak_t`` the largest activation of the last 2 s (defaults 0.8 and 0.4, fifth
         round; ``weak_miss_probability=0`` switches it off).
+    soft_window_frames : float or None
+        An event's ``time_s`` and ``interval_s`` are the posterior means over the states whose
+        nearest beat lies within this many frames of the most probable state's (default 4, sixth
+        round), so they are not quantised to the frame grid; when that would not come after the
+        previous event's time, the most probable state's frame is used. None: the most probable
+        state's beat frame and interval (before the sixth round). Which frame announces a beat,
+        and everything the tracker keeps, are the same either way.
 
     Examples
     --------
@@ -703,6 +727,7 @@ class OnlineBeatTracker:
         surprise_threshold: float | None = 0.5,
         weak_miss_probability: float = 0.8,
         weak_peak: float = 0.4,
+        soft_window_frames: float | None = 4.0,
     ) -> None:
         if onset_fps is not None and feature_config is not None:
             raise ValueError("give feature_config or onset_fps, not both")
@@ -716,6 +741,8 @@ class OnlineBeatTracker:
             raise ValueError(f"surprise_threshold must be None or in [0, 1), got {surprise_threshold}")
         if not weak_peak > 0.0:
             raise ValueError(f"weak_peak must be > 0, got {weak_peak}")
+        if soft_window_frames is not None and not soft_window_frames >= 0.0:
+            raise ValueError(f"soft_window_frames must be None or >= 0, got {soft_window_frames}")
         self.feature_config = feature_config if onset_fps is None else None
         if onset_fps is None and self.feature_config is None:
             self.feature_config = FeatureConfig()
@@ -749,6 +776,7 @@ class OnlineBeatTracker:
         self.min_peak = float(min_peak)
         self.late_frames = int(late_frames)
         self.late_any = bool(late_any)
+        self.soft_window_frames = None if soft_window_frames is None else float(soft_window_frames)
         # Frame k is stamped at the end of its window: a beat first shows in the frame stamped up to
         # one hop after it, so on average half a frame earlier than the stamp.
         self.latency_s = 0.5 / self.fps if latency_s is None else float(latency_s)
@@ -777,6 +805,7 @@ class OnlineBeatTracker:
         self._interval_frames = float(np.mean(self._filter.intervals))
         self._beat_index = 0
         self._beat_chroma: np.ndarray | None = None  # chroma summed since the last passed beat
+        self._last_time_s = -np.inf  # of the last event
 
     @property
     def time_s(self) -> float:
@@ -903,11 +932,17 @@ class OnlineBeatTracker:
         conf = self.confidence
         if not self.has_beat:
             return None
-        time_s = (beat_frame + 1) / self.fps - self.latency_s
+        beat_at, interval_at = float(beat_frame), float(interval)
+        if self.soft_window_frames is not None:
+            to_beat, mean_interval = self._filter.mean_beat_near(beat_frame - k, self.soft_window_frames)
+            if np.isfinite(mean_interval) and (k + to_beat + 1) / self.fps - self.latency_s > self._last_time_s:
+                beat_at, interval_at = k + to_beat, mean_interval
+        time_s = (beat_at + 1) / self.fps - self.latency_s
+        self._last_time_s = time_s
         return BeatEvent(
             time_s=float(time_s),
             emitted_s=float((k + 1) / self.fps),
-            interval_s=float(interval / self.fps),
+            interval_s=float(interval_at / self.fps),
             confidence=conf,
             beat_in_bar=self._meter.beat_in_bar(index),
         )

@@ -72,6 +72,33 @@ def test_tempo_jump_followed_within_four_beats():
     assert tracker.tempo_bpm == pytest.approx(130.0, rel=0.04)
 
 
+@pytest.mark.parametrize("bpm", [87.0, 128.0])
+def test_beat_times_are_not_held_to_the_frame_grid(bpm):
+    """Sixth round: a steady beat whose period is not a whole number of frames (87 BPM: 34.5
+    frames) is announced at the posterior-mean time, not at the most probable state's frame, whose
+    times alternate about a frame around the beat."""
+    beats = beat_grid(bpm, duration_s=20.0, start_s=0.3)
+    y = click_track(beat_times_s=beats, duration_s=20.0, sr=SR, downbeat_times_s=beats[::3])
+    spread = {}
+    for window in (4.0, None):
+        events, _ = _track(y, block=480, lead_frames=6, soft_window_frames=window)
+        times = np.array([e.time_s for e in events])
+        assert np.all(np.diff(times) > 0)
+        times = times[times > 5.0]
+        err = times - beats[np.abs(times[:, None] - beats[None, :]).argmin(axis=1)]
+        assert np.all(np.abs(err) < 0.035)
+        spread[window] = float(err.std())
+        intervals = np.array([e.interval_s for e in events if e.time_s > 5.0])
+        if window is not None:
+            assert np.median(np.abs(intervals - 60.0 / bpm)) < 0.005
+    assert spread[4.0] < 0.009 < 0.012 < spread[None]
+
+
+def test_soft_window_rejects_bad_values():
+    with pytest.raises(ValueError, match="soft_window_frames"):
+        OnlineBeatTracker(soft_window_frames=-1.0)
+
+
 def test_silence_and_white_noise_give_no_beat(rng):
     events, tracker = _track(np.zeros(10 * SR, dtype=np.float32))
     assert events == [] and not tracker.has_beat and tracker.tempo_bpm is None
@@ -89,9 +116,9 @@ def test_gap_gives_no_beat_then_recovers():
     # at most the one beat that rides through the first missing beat, then silence
     in_gap = est[(est > 8.0 + 0.5 + 0.07) & (est < 10.0)]
     assert in_gap.size == 0, in_gap
-    ref = music.beat_times_s
-    assert _f_after(ref[ref > 13.0], [e for e in events if e.time_s > 13.0], start_s=13.0) > 0.95
-    assert _f_after(ref[ref < 8.0], [e for e in events if e.time_s < 8.0]) > 0.95
+    ref = music.beat_times_s  # every 0.5 s from 0.0: the spans below are cut half-way between beats
+    assert _f_after(ref[ref > 13.25], [e for e in events if e.time_s > 13.25], start_s=13.25) > 0.95
+    assert _f_after(ref[ref < 7.75], [e for e in events if e.time_s < 7.75]) > 0.95
 
 
 def test_missed_beat_is_ridden_through():
