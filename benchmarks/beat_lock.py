@@ -8,7 +8,8 @@ features, :meth:`mdot_live.generator.Generator.generate` over the reference beat
 scored with the paper's beat matching (section 5.6; :mod:`training.metrics`: minima of the mean
 joint speed at 25 fps within +-2 frames of the music beats) minus its chance level (music beats
 shifted by random fractions of their interval), over the span from the first to the last
-reference beat.
+reference beat (``--span danced``: of a dataset song, only the part of it inside its danced span,
+``config.json``'s ``start_position`` / ``end_position``; the demo pieces whole either way).
 
 Reference beats, the same for every method: for a dataset song, librosa's offline beats (as the
 evaluation uses) brought to the style's beat level as the data preparation does
@@ -138,8 +139,21 @@ def reference_beats(path: Path, y: np.ndarray, sr: int, gen, hint_s: float) -> t
     return fixed, note
 
 
+def danced_span_s(song_dir: Path) -> tuple[float, float]:
+    """A dataset song's danced span (s) from its ``config.json`` (frames at 25 fps)."""
+    import json
+
+    from mdot_live.errors import DataError
+
+    try:
+        conf = json.loads((song_dir / "config.json").read_text())
+        return conf["start_position"] / 25.0, conf["end_position"] / 25.0
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{song_dir / 'config.json'}: no danced span ({exc})") from exc
+
+
 def songs(args, sr, gen):
-    """(name, style, y, reference beats, note) for every song to score."""
+    """(name, style, y, reference beats, note, danced span or None) for every song to score."""
     import yaml
 
     from mdot_live.commands.perform import DEMO_MUSIC, demo_music
@@ -157,11 +171,11 @@ def songs(args, sr, gen):
                 if path.is_file():
                     y = load_audio(path, sr=sr)
                     beats, note = reference_beats(path, y, sr, gen, hints[style])
-                    out.append((name, style, y, beats, note))
+                    out.append((name, style, y, beats, note, danced_span_s(data / name)))
     out = out[: args.max_songs]
     for style in DEMO_MUSIC:
         music, _ = demo_music(style, duration_s=args.demo_s, tempo_bpm=None, sr=sr)
-        out.append((f"demo {style}", style, music.y, music.beat_times_s, "true beats"))
+        out.append((f"demo {style}", style, music.y, music.beat_times_s, "true beats", None))
     return out
 
 
@@ -175,11 +189,15 @@ def offline_motion(y: np.ndarray, sr: int, gen, style: str, beats_s: np.ndarray,
     return dance_to_beats(frames, beats_s, generator=gen, style=style, seed=seed, fps=25.0, beat_lock=beat_lock)
 
 
-def tracker_agreement(report, reference_s: np.ndarray) -> tuple[float, float]:
-    """(F-measure, median offset in ms of the matched beats) of the tracker's beats against the reference."""
+def tracker_agreement(report, reference_s: np.ndarray, span_s: tuple[float, float] | None = None) -> tuple[float, float]:
+    """(F-measure, median offset in ms of the matched beats) of the tracker's beats against the
+    reference (both only within ``span_s``, widened by the 70 ms window, when given)."""
     import mir_eval
 
     est = np.array([b.time_s for b in report.beats])
+    if span_s is not None:
+        est = est[(est >= span_s[0] - 0.07) & (est <= span_s[1] + 0.07)]
+        reference_s = reference_s[(reference_s >= span_s[0]) & (reference_s <= span_s[1])]
     if est.size == 0:
         return 0.0, float("nan")
     f = mir_eval.beat.f_measure(mir_eval.beat.trim_beats(reference_s, 0.0), mir_eval.beat.trim_beats(est, 0.0))
@@ -221,6 +239,8 @@ def main() -> None:
     p.add_argument("--latency-s", type=float, default=None,
                    help="the online tracker's latency_s (its beat times are the frame stamps less this; default: its own)")
     p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
+    p.add_argument("--span", choices=("song", "danced"), default="song",
+                   help="score a dataset song from its first to its last reference beat, or only inside its danced span")
     p.add_argument("--tracker-kwargs", type=json.loads, default={},
                    help='JSON of further OnlineBeatTracker settings for every live column, e.g. '
                         '\'{"soft_window_frames": null}\' (a baseline in the same run)')
@@ -250,10 +270,13 @@ def main() -> None:
           + "   tracker F / offset per live column; reference")
     keep = None if args.songs is None else {n.strip() for n in args.songs.split(",")}
     rows = []
-    for name, style, y, ref, note in songs(args, sr, gen):
+    for name, style, y, ref, note, danced in songs(args, sr, gen):
         if keep is not None and name not in keep:
             continue
         span = (float(ref[0]), float(ref[-1]))
+        if args.span == "danced" and danced is not None:
+            span = (max(span[0], danced[0]), min(span[1], danced[1]))
+            note += f", scored in the danced span {span[0]:.1f}-{span[1]:.1f} s"
         res, agree = {}, {}
         for key in keys:
             _, where, lock, given, prior = COLUMNS[key]
@@ -274,7 +297,7 @@ def main() -> None:
                                       latency_s=args.latency_s, tracker_kwargs=kwargs)
             res[key] = score(motion, ref, span)
             if not given:
-                agree[key] = tracker_agreement(rep, ref)
+                agree[key] = tracker_agreement(rep, ref, span if args.span == "danced" else None)
         rows.append((name, res, agree))
         cells = " ".join(f"{r[0]:.3f}-{r[1]:.3f}={r[0] - r[1]:+.3f}" for r in (res[k] for k in keys))
         offsets = "/".join(f"{res[k][3]:+.0f}" for k in keys)
