@@ -221,6 +221,30 @@ def machine_silences(timehist_path: str, min_gap_s: float = 0.02) -> list[tuple[
     return [(float(t[i]), float(t[i + 1])) for i in gaps]
 
 
+def print_misses_in_silences(soak_output: str, silences: list[tuple[float, float]]) -> None:
+    """For each timeline line of a ``soak.py --probe`` output (a clock's miss, a live-process
+    stall), how much of its delay lies in one of ``silences`` (perf_counter seconds); counted as
+    the machine's when that is at least half of it."""
+    import re
+
+    counts: dict = {}
+    pattern = re.compile(r"^  (\S.*?)\s+(-?[\d.]+)-\s*(-?[\d.]+) s \(\s*([\d.]+) ms, [\d:]+, perf_counter ([\d.]+)\)")
+    for line in open(soak_output):
+        m = pattern.match(line)
+        if not m:
+            continue
+        what, start = m.group(1), float(m.group(5))
+        end = start + float(m.group(4)) / 1e3
+        overlap = max([min(end, b) - max(start, a) for a, b in silences] + [0.0])
+        inside = overlap >= 0.5 * (end - start)  # most of the delay is the machine's
+        n_in, n = counts.get(what, (0, 0))
+        counts[what] = (n_in + inside, n + 1)
+        print(f"  {what:16s} at {start:.3f} ({float(m.group(4)):.1f} ms): {1e3 * overlap:.1f} ms of it in a machine "
+              f"silence" + ("" if inside else " (less than half)"))
+    for what, (n_in, n) in counts.items():
+        print(f"{what}: {n_in} of {n} mostly in a machine silence")
+
+
 def main() -> None:
     import argparse
 
@@ -232,6 +256,9 @@ def main() -> None:
                    help="print each wake-up's phase modulo this (a host's CPU-bandwidth period)")
     p.add_argument("--perf-timehist", default=None,
                    help="instead: list the whole-machine silences in this `perf sched timehist -w` text")
+    p.add_argument("--soak-output", default=None,
+                   help="with --perf-timehist: say for each clock miss and stall in this `soak.py --probe` "
+                        "output whether it lies in a silence")
     args = p.parse_args()
     if args.perf_timehist:
         silences = machine_silences(args.perf_timehist, args.late_ms / 1e3)
@@ -239,6 +266,8 @@ def main() -> None:
         for a, b in silences:
             print(f"  {a:.3f}-{b:.3f} ({1e3 * (b - a):.1f} ms), ends at phase {1e3 * (b % (args.grid_ms / 1e3)):.1f} ms "
                   f"of {args.grid_ms:g}")
+        if args.soak_output:
+            print_misses_in_silences(args.soak_output, silences)
         return
     late, steal_ms, n = machine_freezes(args.duration_s, late_s=args.late_ms / 1e3,
                                         priority=args.realtime_priority)

@@ -31,11 +31,21 @@ from mdot_live.clock_process import set_realtime_priority
 from mdot_live.errors import ConfigError
 from mdot_live.scheduler import Scheduler, ScheduledPose
 
-__all__ = ["ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "realtime_refusal"]
+__all__ = ["ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "clock_priority",
+           "realtime_refusal"]
 
 MAX_RATE_HZ = 200.0
 DEFAULT_REALTIME_PRIORITY = 50
 """``SCHED_FIFO`` priority ``mdot perform`` asks for in real time unless told otherwise."""
+
+
+def clock_priority(priority: int | None) -> int | None:
+    """``SCHED_FIFO`` priority of the clocked sinks' clock processes for a control thread at
+    ``priority``: one above it (at most 99), so a clock that wakes for a deadline pre-empts the
+    live process's real-time threads instead of waiting for them (two threads at one ``SCHED_FIFO``
+    priority never pre-empt each other; a clock waited 71 ms once, both CPUs running threads of the
+    live process at its own priority). None: ordinary priority."""
+    return None if priority is None else min(int(priority) + 1, 99)
 
 
 def realtime_refusal(priority: int) -> str | None:
@@ -93,8 +103,8 @@ class ControlLoop:
     rate_hz : float
         Ticks per second, up to 200 (default 50).
     realtime_priority : int, optional
-        Run the real-time thread (and the clocked sinks' processes) under ``SCHED_FIFO`` at this
-        priority (1-99; Linux, needs root or CAP_SYS_NICE). It sleeps between ticks, so it takes
+        Run the real-time thread under ``SCHED_FIFO`` at this priority (1-99; Linux, needs root or
+        CAP_SYS_NICE), and the clocked sinks' clock processes one above it (:func:`clock_priority`). It sleeps between ticks, so it takes
         little CPU from anything else; on a loaded machine it keeps the ticks on time. A refusal
         stops the loop with ConfigError.
     lead_s : float
@@ -171,7 +181,7 @@ class ControlLoop:
         elapsed = time.perf_counter() - self.start_wall_s
         self.next_tick = max(self.next_tick, int(np.ceil(elapsed * self.rate_hz)))
         for sink in self.clocked_sinks:
-            sink.start_clock(self.start_wall_s, self.period_s, self.realtime_priority)
+            sink.start_clock(self.start_wall_s, self.period_s, clock_priority(self.realtime_priority))
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="mdot-control", daemon=True)
         self._thread.start()

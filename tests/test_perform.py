@@ -200,6 +200,30 @@ def test_clock_priority_real_time_by_default_where_allowed_and_said_when_not(mon
         choose_priority(20, realtime=True)
     with pytest.raises(ConfigError, match="0..99"):
         choose_priority(120, realtime=True)
+    asked = []  # the clocks run one above the control thread: that is the priority tried
+    monkeypatch.setattr(control_loop, "realtime_refusal", lambda p: asked.append(p))
+    assert choose_priority(None, realtime=True) == 50 and choose_priority(99, realtime=True) == 99
+    assert asked == [51, 99]
+
+
+def test_the_clocks_run_one_real_time_priority_above_the_control_thread():
+    from mdot_live.control_loop import ControlLoop, clock_priority
+    from mdot_live.scheduler import Scheduler
+
+    assert clock_priority(None) is None and clock_priority(50) == 51 and clock_priority(99) == 99
+
+    class ClockedSink:
+        clocked = True
+
+        def start_clock(self, start_wall_s, period_s, realtime_priority=None):
+            self.priority = realtime_priority
+            raise RuntimeError("stop here")  # the loop's own thread never starts
+
+    sink = ClockedSink()
+    loop = ControlLoop(Scheduler(), [sink], rate_hz=50.0, realtime_priority=40, lead_s=0.04)
+    with pytest.raises(RuntimeError, match="stop here"):
+        loop.start(0.0)
+    assert sink.priority == 41 and not loop.running
 
 
 def test_realtime_refusal_tries_on_a_thread_of_its_own():

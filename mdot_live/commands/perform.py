@@ -39,9 +39,9 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (up to 200)")
     p.add_argument("--no-beat-lock", action="store_true", help="do not steer the dance's accents onto the beats")
     p.add_argument("--realtime-priority", type=int, default=None, metavar="P",
-                   help="in real time, run the clock processes and the control thread under SCHED_FIFO priority P "
-                        "(1-99; Linux, root or CAP_SYS_NICE; default 50 where the system allows it, said when it "
-                        "does not); 0: ordinary priority")
+                   help="in real time, run the control thread under SCHED_FIFO priority P and the clock processes "
+                        "at P + 1 (1-99; Linux, root or CAP_SYS_NICE; default 50 where the system allows it, said "
+                        "when it does not); 0: ordinary priority")
     p.add_argument("--duration-s", type=float, default=30.0, help="length of the demo music in seconds")
     p.add_argument("--tempo-bpm", type=float, default=None, help="tempo of the demo music (default: the style's)")
     p.add_argument("--tracker", choices=("net", "onset"), default="net",
@@ -148,13 +148,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def choose_priority(requested: int | None, *, realtime: bool) -> int | None:
-    """The ``SCHED_FIFO`` priority of the clocks and the control thread (None: ordinary).
+    """The ``SCHED_FIFO`` priority of the control thread (None: ordinary); the clocks run one above.
 
     Not given: :data:`~mdot_live.control_loop.DEFAULT_REALTIME_PRIORITY` where this system allows
     it, else ordinary priority, printed (never silently). Given: exactly that (0: ordinary), a
     refusal is a ConfigError.
     """
-    from mdot_live.control_loop import DEFAULT_REALTIME_PRIORITY, realtime_refusal
+    from mdot_live.control_loop import DEFAULT_REALTIME_PRIORITY, clock_priority, realtime_refusal
     from mdot_live.errors import ConfigError
 
     if requested is not None and not 0 <= requested <= 99:
@@ -162,7 +162,7 @@ def choose_priority(requested: int | None, *, realtime: bool) -> int | None:
     if not realtime or requested == 0:
         return None
     priority = DEFAULT_REALTIME_PRIORITY if requested is None else requested
-    refusal = realtime_refusal(priority)
+    refusal = realtime_refusal(clock_priority(priority))  # the clocks run one above (the highest asked)
     if refusal is None:
         return priority
     if requested is not None:
