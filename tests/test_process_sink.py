@@ -157,6 +157,8 @@ def test_a_clocked_sink_counts_ticks_not_queued_in_time_as_dry(tmp_path):
     assert set(ticks) <= set(range(5)) | set(range(11, 15)) and ticks == sorted(ticks)
     assert sink.due == 15 and sink.sent + sink.skipped + sink.late_ticks + sink.dry_ticks == 15
     assert sink.dry_ticks + sink.late_ticks >= 6 and sink.underruns == sink.dry_ticks + sink.late_ticks
+    dry = [k for k, kind, _ in sink.misses if kind == "dry"]  # the clock's log of what it missed, by tick
+    assert len(dry) == sink.dry_ticks and set(dry) <= set(range(5, 11))
 
 
 def test_a_clocked_sink_needs_its_clock_first(tmp_path):
