@@ -27,7 +27,16 @@ from robot.tables import (
     HW_FAULT_BITS, P1_HARDWARE_BITS, XM_ACCEL_UNIT_DPS2, XM_VELOCITY_UNIT_DPS, AX_SPEED_UNIT_DPS, Reg,
 )
 
+try:  # pyserial lets termios.error (not an OSError) escape when the device vanishes mid-exchange
+    from termios import error as _TermiosError
+except ImportError:  # pragma: no cover - no termios off POSIX
+    class _TermiosError(Exception):
+        pass
+
 COMM_OK = sdk.COMM_SUCCESS
+# What a serial exchange can raise when the port fails: SerialException (an OSError), termios.error
+# from tcflush on an unplugged USB adapter or a closed pseudo-terminal, and the SDK's own slips.
+TRANSPORT_ERRORS = (OSError, _TermiosError, ValueError, IndexError, TypeError)
 BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
 
 
@@ -188,7 +197,7 @@ class DynamixelDriver:
         """Run one SDK exchange; a transport exception is a counted failure, never an escape."""
         try:
             return fn(*args)
-        except (OSError, ValueError, IndexError, TypeError) as exc:  # SerialException is an OSError
+        except TRANSPORT_ERRORS as exc:
             self.counters.tx_errors += 1
             self._transport_error = exc
             self.port.is_using = False
@@ -462,7 +471,7 @@ class DynamixelDriver:
             finally:
                 try:
                     self.port.closePort()
-                except (OSError, AttributeError):
+                except (OSError, _TermiosError, AttributeError):
                     pass
                 self.is_open = False
 

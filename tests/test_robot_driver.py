@@ -119,6 +119,27 @@ def test_unplugged_port_triggers_safe_stop():
     drv.close()                                       # still safe
 
 
+def test_vanished_device_termios_error_is_a_bus_error():
+    """A USB adapter pulled (or a pty closed) mid-show: pyserial's tcflush raises termios.error."""
+    termios = pytest.importorskip("termios")
+    profile, bus, port, drv = _rig(state_every=1)
+    drv.open()
+    drv.start()
+    drv.write_goals(np.zeros(profile.num_servos))
+
+    def gone(*_):
+        raise termios.error(5, "Input/output error")
+
+    port.ser.reset_input_buffer = gone
+    port.ser.write = gone
+    port.ser.close = gone
+    with pytest.raises(BusError, match=r"bus lost on .*Input/output error"):
+        drv.write_goals(np.zeros(profile.num_servos))
+    assert not drv.streaming
+    drv.close()                                       # still safe: no termios.error escapes
+    assert drv.scan() == {}                           # nor from a scan on the dead port
+
+
 def test_one_servo_disappearing_is_named():
     profile, bus, _, drv = _rig(state_every=1)
     drv.open()
