@@ -57,6 +57,28 @@ def test_pose_rest_and_calibrate(served, capsys):
     assert not any(s.torque_on for s in bus.servos)
 
 
+def test_garbled_replies_are_named_and_fail(tmp_path, capsys):
+    """Every reply corrupted (as at a wrong baud rate): scan and ping fail and say the replies were garbled."""
+    from sim.virtual_bus import FaultPlan
+
+    prof = load_profile("op3")
+    bus = VirtualBus.from_profile(prof, realtime=True, faults=FaultPlan(corrupt_prob=1.0, seed=1))
+    with PtyBusServer(bus) as server:
+        assert main(["robot", "scan", "--port", server.path, "--ids", "1-3"]) == 1
+        out = capsys.readouterr().out
+        assert "0 servo(s)" in out and "garbled" in out and "baud rate" in out
+        bus.faults.corrupt_prob = 0.0
+        bus.servos[0].online = False
+        assert main(["robot", "ping", "--port", server.path]) == 1
+        out = capsys.readouterr().out
+        assert "no answer" in out and "garbled" not in out and "19/20" in out
+        bus.servos[0].online = True
+        bus.faults.corrupt_prob = 1.0
+        assert main(["robot", "ping", "--port", server.path]) == 1
+        out = capsys.readouterr().out
+        assert "ID   1  r_sho_pitch   garbled reply" in out and "0/20" in out
+
+
 def test_missing_port_is_a_clear_error(capsys):
     assert main(["robot", "ping", "--port", "/dev/ttyNOPE9"]) == 1
     assert "/dev/ttyNOPE9" in capsys.readouterr().err

@@ -63,8 +63,17 @@ def _scan(args) -> int:
         name = MODELS_BY_NUMBER[m].name if m in MODELS_BY_NUMBER else "unknown model"
         joint = by_id[i].joint if i in by_id else "-"
         print(f"ID {i:3d}  model {m:5d} ({name})  profile joint: {joint}")
-    print(f"{len(found)} servo(s) on {d.port_name}")
-    return 0
+    print(f"{len(found)} servo(s) on {d.port_name}" + ("" if found else f" at {d.baud_rate} baud; {_bus_hint(d)}"))
+    return 0 if found else 1
+
+
+def _bus_hint(d) -> str:
+    """What the failed exchanges were: garbled replies point at the baud rate, silence at the wiring."""
+    c = d.counters
+    if c.rx_corrupt or c.status_errors:
+        return (f"{c.rx_corrupt} garbled and {c.status_errors} error replies, {c.rx_timeouts} timeouts "
+                "(garbled replies: check the baud rate, the protocol and the bus's noise)")
+    return f"{c.rx_timeouts} timeouts, no reply at all (check power, wiring, baud rate and IDs)"
 
 
 def _ping(args) -> int:
@@ -72,14 +81,18 @@ def _ping(args) -> int:
     bad = 0
     try:
         for s in profile.servos:
+            garbled = d.counters.rx_corrupt
             m = d.ping(s.id)
+            garbled = d.counters.rx_corrupt > garbled
             ok = m == s.model.model_number
             bad += not ok
-            status = "ok" if ok else ("no answer" if m is None else f"model {m}, expected {s.model.model_number}")
+            status = "ok" if ok else (("garbled reply" if garbled else "no answer") if m is None
+                                      else f"model {m}, expected {s.model.model_number}")
             print(f"ID {s.id:3d}  {s.joint:12s}  {status}")
     finally:
         d.close(ease=False, torque_off=False)
-    print(f"{profile.num_servos - bad}/{profile.num_servos} servos as the profile says")
+    print(f"{profile.num_servos - bad}/{profile.num_servos} servos as the profile says"
+          + (f"; {_bus_hint(d)}" if bad else ""))
     return 0 if bad == 0 else 1
 
 
