@@ -229,14 +229,17 @@ class DynamixelDriver:
     def check_models(self) -> None:
         """Every profile servo answers with the model number its control table expects."""
         missing, wrong = [], []
+        garbled = self.counters.rx_corrupt
         for s in self.profile.servos:
             m = self.ping(s.id)
             if m is None:
                 missing.append(f"{s.joint} (ID {s.id})")
             elif m != s.model.model_number:
                 wrong.append(f"{s.joint} (ID {s.id}) is model {m}, profile says {s.model.name} ({s.model.model_number})")
+        garbled = self.counters.rx_corrupt - garbled
         if missing:
-            raise BusError(f"no answer on {self._where()} from servo(s) {', '.join(missing)}")
+            raise BusError(f"no answer on {self._where()} from servo(s) {', '.join(missing)}"
+                           + (f" ({garbled} garbled replies: check the baud rate and the protocol)" if garbled else ""))
         if wrong:
             raise BusError(f"wrong servo model on {self._where()}: {'; '.join(wrong)}")
 

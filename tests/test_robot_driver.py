@@ -73,7 +73,17 @@ def test_model_mismatch_and_missing_servo_are_named():
     with pytest.raises(BusError, match=r"r_knee \(ID 13\) is model 12"):
         drv.check_models()
     bus.servos[12].online = False
-    with pytest.raises(BusError, match=r"no answer .* r_knee \(ID 13\)"):
+    with pytest.raises(BusError, match=r"no answer .* r_knee \(ID 13\)$"):
+        drv.check_models()
+
+
+def test_garbled_replies_are_said_when_servos_do_not_answer():
+    from sim.virtual_bus import FaultPlan
+
+    profile, bus, _, drv = _rig()
+    bus.faults = FaultPlan(corrupt_prob=1.0, seed=0)
+    drv.open()
+    with pytest.raises(BusError, match=r"no answer .*r_sho_pitch \(ID 1\).*\(\d+ garbled replies: check the baud rate"):
         drv.check_models()
 
 
