@@ -59,21 +59,31 @@ def save_npz(path: str | Path, motion: Motion) -> Path:
     return path
 
 
+def read_npz(path: str | Path, what: str = "motion") -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file (no pickles); ``DataError`` naming the file when it is
+    missing, not a zip archive, or damaged. ``what`` names the file's role in the messages."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: no such {what} file")
+    if not zipfile.is_zipfile(path):
+        raise DataError(f"{path}: not an .npz file (not a zip archive)")
+    try:
+        with np.load(path) as data:
+            return {k: np.asarray(data[k]) for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: not a readable .npz file ({exc})") from exc
+
+
 def load_npz(path: str | Path) -> Motion:
     """Read an AIST++-style ``.npz``; a missing file or key or a wrong shape raises ``DataError``."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: no such motion file")
-    try:
-        with np.load(path) as data:
-            missing = [k for k in ("smpl_poses", "smpl_trans") if k not in data]
-            if missing:
-                raise DataError(f"{path}: missing key(s) {', '.join(missing)} (expected AIST++ keys)")
-            poses = np.asarray(data["smpl_poses"], dtype=np.float64)
-            trans = np.asarray(data["smpl_trans"], dtype=np.float64)
-            fps = float(data["fps"]) if "fps" in data else 60.0  # AIST++ motions are 60 fps
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise DataError(f"{path}: not a readable .npz file ({exc})") from exc
+    data = read_npz(path)
+    missing = [k for k in ("smpl_poses", "smpl_trans") if k not in data]
+    if missing:
+        raise DataError(f"{path}: missing key(s) {', '.join(missing)} (expected AIST++ keys)")
+    poses = data["smpl_poses"].astype(np.float64)
+    trans = data["smpl_trans"].astype(np.float64)
+    fps = float(data["fps"]) if "fps" in data else 60.0  # AIST++ motions are 60 fps
     if poses.ndim != 2 or poses.shape[1] != NUM_JOINTS * 3:
         raise DataError(f"{path}: smpl_poses must have shape (T, 72), got {poses.shape}")
     if not (np.isfinite(poses).all() and np.isfinite(trans).all()):

@@ -12,31 +12,28 @@ test dances (arm waves, knee bends, torso sway) from known rotations.
 from __future__ import annotations
 
 import math
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from mdot_live import rotations as R
 from mdot_live.errors import DataError
-from mdot_live.motion import Motion, load_npz
+from mdot_live.motion import Motion, load_npz, read_npz
 from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS
 
 
 def load_dance(path: str | Path) -> Motion:
     """A dance file: prepared cache (``rotations`` key) or AIST++ keys (``smpl_poses``)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: no such dance file")
-    try:
-        with np.load(path) as data:
-            if "rotations" in data:
-                return Motion(np.asarray(data["rotations"]), np.asarray(data["root_translation"]),
-                              float(data["fps"]), meta={"source": str(path),
-                                                        "style": str(data["style"]) if "style" in data else ""})
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        raise DataError(f"{path}: not a readable dance .npz ({exc})") from exc
-    return load_npz(path)
+    data = read_npz(path, "dance")
+    if "rotations" not in data:
+        return load_npz(path)
+    missing = [k for k in ("root_translation", "fps") if k not in data]
+    if missing:
+        raise DataError(f"{path}: missing key(s) {', '.join(missing)} (a prepared sequence has rotations, "
+                        "root_translation, fps)")
+    return Motion(data["rotations"], data["root_translation"], float(data["fps"]),
+                  meta={"source": str(path), "style": str(data["style"]) if "style" in data else ""})
 
 
 def resample(motion: Motion, rate_hz: float, duration_s: float | None = None) -> np.ndarray:

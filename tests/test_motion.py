@@ -27,8 +27,14 @@ def test_bad_files_name_the_file(tmp_path):
         load_npz(tmp_path / "absent.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(DataError, match="bad.npz"):
+    with pytest.raises(DataError, match="bad.npz: not an .npz file"):
         load_npz(bad)
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "cut.npz", "w") as z:    # a zip whose member is no .npy
+        z.writestr("smpl_poses.npy", b"\x93NUMPY garbage")
+    with pytest.raises(DataError, match="cut.npz: not a readable .npz file"):
+        load_npz(tmp_path / "cut.npz")
     np.savez(tmp_path / "k.npz", smpl_poses=np.zeros((3, 72)))
     with pytest.raises(DataError, match="smpl_trans"):
         load_npz(tmp_path / "k.npz")

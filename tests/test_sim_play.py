@@ -60,8 +60,11 @@ def test_prepared_cache_format_and_bad_files(tmp_path):
     with pytest.raises(DataError, match="nope.npz"):
         load_dance(tmp_path / "nope.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(DataError, match="junk.npz"):
+    with pytest.raises(DataError, match=r"junk.npz: not an .npz file \(not a zip archive\)$"):
         load_dance(tmp_path / "junk.npz")
+    np.savez(tmp_path / "half.npz", rotations=m.rotations)
+    with pytest.raises(DataError, match="half.npz: missing key.s. root_translation, fps"):
+        load_dance(tmp_path / "half.npz")
 
 
 def test_self_collision_and_fall_detectors_fire():
