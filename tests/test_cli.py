@@ -23,3 +23,17 @@ def test_every_command_has_a_handler():
     sub = next(a for a in parser._actions if a.dest == "command")
     for name, p in sub.choices.items():
         assert p.get_default("func") is not None or p._subparsers is not None, name
+
+
+def test_eval_names_a_bad_music_folder_or_checkpoint_before_loading_data(tmp_path, capsys):
+    """No data exists here: the bad --music folder and the truncated checkpoint are what is named."""
+    from mdot_live.paths import ASSET_DIR
+
+    base = ["eval", "--data", str(tmp_path / "data"), "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "r")]
+    assert main(base + ["--music", str(tmp_path / "no_songs")]) == 1
+    err = capsys.readouterr().err
+    assert "no_songs: --music folder not found" in err and "Traceback" not in err
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes((ASSET_DIR / "mdot_default.pt").read_bytes()[:4096])
+    assert main(base + ["--no-shipped", "--checkpoint", str(broken)]) == 1
+    assert "broken.pt: truncated checkpoint" in capsys.readouterr().err

@@ -92,6 +92,21 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.time()
     cache = Path(args.cache) if args.cache is not None else E.default_cache(args.data)
     print(f"mdot eval: data {args.data}, prepared cache {cache}")
+    if args.music is not None and not args.music.is_dir():
+        raise DataError(f"{args.music}: --music folder not found")
+    # checkpoints and the classifier first: a bad file is named before minutes of data loading
+    classifier = load_style_classifier(args.classifier)
+    generators, paper_rows, feature_configs = {}, {}, {}
+    specs: list[tuple[str | None, Path | None]] = [] if args.no_shipped else [("MDOT-Net (shipped)", None)]
+    specs += [_label_and_path(s) for s in args.checkpoint]
+    for label, path in specs:
+        gen = Generator.load(path)
+        name = label or _generator_label(gen, path)
+        if name in generators:
+            name = f"{name} ({path})"
+        generators[name] = (gen.generate, list(gen.styles))
+        feature_configs[name] = gen.feature_config
+        paper_rows[name] = E.paper_row_for(name if label != "MDOT-Net (shipped)" else "mdot")
     train, test = E.load_split_sequences(cache, args.split)
     test_music = [s for s in test if s.has_audio]
     if not test_music:
@@ -106,18 +121,6 @@ def run(args: argparse.Namespace) -> int:
         raw = [E.eval_sequence(s) for s in E.raw_test_sequences(args.data, [s.name for s in test_music], raw_cache,
                                                                  beat_interval_hints_s=hints)]
         ground_truth = {"Ground truth (raw)": E.ground_truth_dances(raw, "Ground truth (raw)"), **ground_truth}
-    classifier = load_style_classifier(args.classifier)
-    generators, paper_rows, feature_configs = {}, {}, {}
-    specs: list[tuple[str | None, Path | None]] = [] if args.no_shipped else [("MDOT-Net (shipped)", None)]
-    specs += [_label_and_path(s) for s in args.checkpoint]
-    for label, path in specs:
-        gen = Generator.load(path)
-        name = label or _generator_label(gen, path)
-        if name in generators:
-            name = f"{name} ({path})"
-        generators[name] = (gen.generate, list(gen.styles))
-        feature_configs[name] = gen.feature_config
-        paper_rows[name] = E.paper_row_for(name if label != "MDOT-Net (shipped)" else "mdot")
     if args.controls and specs:
         first_name, (first_path) = next(iter(generators)), specs[0][1]
         g = Generator.load(first_path)
