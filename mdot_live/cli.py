@@ -38,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     except MdotError as exc:
         print(f"mdot {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # a file or device the user named cannot be read or written; it names the path
+        print(f"mdot {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"mdot {args.command}: interrupted", file=sys.stderr)
         return 130

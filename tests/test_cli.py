@@ -37,3 +37,19 @@ def test_eval_names_a_bad_music_folder_or_checkpoint_before_loading_data(tmp_pat
     broken.write_bytes((ASSET_DIR / "mdot_default.pt").read_bytes()[:4096])
     assert main(base + ["--no-shipped", "--checkpoint", str(broken)]) == 1
     assert "broken.pt: truncated checkpoint" in capsys.readouterr().err
+
+
+def test_an_unwritable_output_is_a_clean_error_naming_it(tmp_path, capsys):
+    """An output folder that cannot be made (its parent is a file): exit 1 with the path, no traceback."""
+    import soundfile as sf
+
+    from mdot_live.synth import synth_music
+
+    music = synth_music(duration_s=3.0)
+    song = tmp_path / "song.wav"
+    sf.write(song, music.y, music.sr)
+    (tmp_path / "afile").write_text("")
+    out = tmp_path / "afile" / "sub" / "beats.txt"
+    assert main(["beats", str(song), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("mdot beats: error: ") and "afile" in err
