@@ -11,12 +11,12 @@
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from torch import nn
 
 from mdot_live import rotations as R
-from mdot_live.skeleton import NUM_JOINTS, PARENTS
+from mdot_live.skeleton import NUM_JOINTS
+from training.style_classifier import skeleton_adjacency
 
 __all__ = ["dance_features", "l2_loss", "DanceCritic", "PairCritic", "gradient_penalty"]
 
@@ -38,21 +38,12 @@ def l2_loss(rotations: torch.Tensor, root_translation: torch.Tensor, target_rota
             + ((root_translation - target_translation) ** 2).mean())
 
 
-def _normalised_adjacency() -> torch.Tensor:
-    a = np.eye(NUM_JOINTS)
-    for j, p in enumerate(PARENTS):
-        if p >= 0:
-            a[j, p] = a[p, j] = 1.0
-    d = 1.0 / np.sqrt(a.sum(1))
-    return torch.tensor(a * d[:, None] * d[None, :], dtype=torch.float32)
-
-
 class _GraphTemporalBlock(nn.Module):
     """Graph convolution ``(A + B) X W`` (B learned, AGCN's adaptive graph), then a temporal conv."""
 
     def __init__(self, c_in: int, c_out: int, stride: int = 1) -> None:
         super().__init__()
-        self.register_buffer("adjacency", _normalised_adjacency())
+        self.register_buffer("adjacency", skeleton_adjacency())
         self.offset = nn.Parameter(torch.zeros(NUM_JOINTS, NUM_JOINTS))
         self.spatial = nn.Linear(c_in, c_out)
         self.temporal = nn.Conv2d(c_out, c_out, kernel_size=(3, 1), stride=(stride, 1), padding=(1, 0))

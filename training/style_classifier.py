@@ -74,7 +74,8 @@ def classifier_input(positions: np.ndarray, fps: float = 25.0) -> np.ndarray:
     return np.concatenate([rel_h, vel_h], axis=-1).transpose(2, 0, 1).astype(np.float32)
 
 
-def _adjacency() -> torch.Tensor:
+def skeleton_adjacency() -> torch.Tensor:
+    """The SMPL tree's adjacency with self-loops, symmetrically normalised ``D^-1/2 A D^-1/2``, (24, 24)."""
     a = np.eye(NUM_JOINTS)
     for j, p in enumerate(PARENTS):
         if p >= 0:
@@ -125,7 +126,7 @@ class StyleClassifier(nn.Module):
         super().__init__()
         self.config = config
         self.styles = tuple(styles)
-        adj = _adjacency()
+        adj = skeleton_adjacency()
         self.input_bn = nn.BatchNorm1d(IN_CHANNELS * NUM_JOINTS)
         blocks, c = [], IN_CHANNELS
         for c_out, s in zip(config.channels, config.strides):
