@@ -33,6 +33,18 @@ def small_checkpoint(seed: int = 0, **model_kw):
                                  metadata={"epochs": 0, "note": "test"}), model
 
 
+def visible_checkpoint(path, seed: int = 3):
+    """:func:`small_checkpoint` with its output layer scaled up (motion a test can see), saved at ``path``."""
+    ckpt, model = small_checkpoint(seed=seed)
+    with torch.no_grad():
+        model.out.weight.mul_(10.0)
+    ckpt = checkpoint_from_model(model, feature_config=ckpt.feature_config, styles=ckpt.styles,
+                                 seed_poses={s: (p["rotations"], p["root_translation"])
+                                             for s, p in ckpt.normalization["seed_poses"].items()},
+                                 metadata={"note": "test"})
+    return save_checkpoint(path, ckpt)
+
+
 def test_round_trip(tmp_path):
     ckpt, model = small_checkpoint()
     path = save_checkpoint(tmp_path / "a.pt", ckpt)

@@ -6,27 +6,17 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from mdot_live.checkpoint import save_checkpoint
 from mdot_live.cli import main as cli_main
 from mdot_live.errors import CheckpointError, ConfigError, DataError
 from mdot_live.generator import Generator, dance_to_audio, retime_beats
 from mdot_live.motion import load_npz
 
-from test_checkpoint import small_checkpoint
+from test_checkpoint import visible_checkpoint
 
 
 @pytest.fixture
 def gen_path(tmp_path):
-    ckpt, model = small_checkpoint(seed=3)
-    with __import__("torch").no_grad():
-        model.out.weight.mul_(10.0)  # visible motion
-    from mdot_live.checkpoint import checkpoint_from_model
-
-    ckpt = checkpoint_from_model(model, feature_config=ckpt.feature_config, styles=ckpt.styles,
-                                 seed_poses={s: (p["rotations"], p["root_translation"])
-                                             for s, p in ckpt.normalization["seed_poses"].items()},
-                                 metadata={"note": "test"})
-    return save_checkpoint(tmp_path / "g.pt", ckpt)
+    return visible_checkpoint(tmp_path / "g.pt")
 
 
 def _music(n=6, seed=0):

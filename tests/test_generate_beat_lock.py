@@ -4,28 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
-from mdot_live.checkpoint import checkpoint_from_model, save_checkpoint
 from mdot_live.cli import main as cli_main
 from mdot_live.features import beat_features
 from mdot_live.generator import Generator, dance_to_beats
 from mdot_live.motion import load_npz
 
-from test_checkpoint import small_checkpoint
+from test_checkpoint import visible_checkpoint
 from test_generate import _click_song
 
 
 @pytest.fixture(scope="module")
 def gen_path(tmp_path_factory):
-    ckpt, model = small_checkpoint(seed=3)
-    with torch.no_grad():
-        model.out.weight.mul_(10.0)  # visible motion
-    ckpt = checkpoint_from_model(model, feature_config=ckpt.feature_config, styles=ckpt.styles,
-                                 seed_poses={s: (p["rotations"], p["root_translation"])
-                                             for s, p in ckpt.normalization["seed_poses"].items()},
-                                 metadata={"note": "test"})
-    return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "g.pt", ckpt)
+    return visible_checkpoint(tmp_path_factory.mktemp("ckpt") / "g.pt")
 
 
 @pytest.fixture(scope="module")
