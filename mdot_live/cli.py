@@ -26,6 +26,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_code(run, prog: str) -> int:
+    """``run()``'s exit code; bad input (an MdotError, or an OSError: a file or device the user named
+    cannot be read or written) ends it with one line ``PROG: error: ...`` naming the thing, exit 1."""
+    try:
+        return int(run() or 0)
+    except (MdotError, OSError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     parser = build_parser()
@@ -33,17 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
-        return int(args.func(args) or 0)
-    except MdotError as exc:
-        print(f"mdot {args.command}: error: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:  # a file or device the user named cannot be read or written; it names the path
-        print(f"mdot {args.command}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"mdot {args.command}: interrupted", file=sys.stderr)
-        return 130
+    return _exit_code(lambda: args.func(args), f"mdot {args.command}")
+
+
+def run_tool(tool_main, prog: str, argv: list[str] | None = None) -> int:
+    """Run a ``python -m`` tool's ``main(argv)`` with the same clean errors as ``mdot``."""
+    return _exit_code(lambda: tool_main(argv), prog)
 
 
 if __name__ == "__main__":

@@ -53,3 +53,11 @@ def test_an_unwritable_output_is_a_clean_error_naming_it(tmp_path, capsys):
     assert main(["beats", str(song), "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("mdot beats: error: ") and "afile" in err
+
+
+def test_python_m_tools_end_bad_input_with_one_line(tmp_path):
+    """`python -m training.train` (and the other tools) name a missing config without a traceback."""
+    out = subprocess.run([sys.executable, "-m", "training.train", "--config", str(tmp_path / "none.yaml")],
+                         capture_output=True, text=True)
+    assert out.returncode == 1
+    assert out.stderr.strip() == f"python -m training.train: error: {tmp_path / 'none.yaml'}: no such training config"

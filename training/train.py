@@ -738,4 +738,6 @@ def run_from_args(args) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from mdot_live.cli import run_tool
+
+    raise SystemExit(run_tool(main, "python -m training.train"))
