@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
+import threading
 
 from mdot_live import __version__, commands
 from mdot_live.errors import MdotError
@@ -26,9 +28,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _exit_code(run, prog: str) -> int:
     """``run()``'s exit code; bad input (an MdotError, or an OSError: a file or device the user named
-    cannot be read or written) ends it with one line ``PROG: error: ...`` naming the thing, exit 1."""
+    cannot be read or written) ends it with one line ``PROG: error: ...`` naming the thing, exit 1.
+
+    SIGTERM stops a command as Ctrl-C does (a performance closes its outputs, easing the servos to
+    rest, and writes its recording) instead of killing it where it stands.
+    """
+    installed, previous = False, None
+    if threading.current_thread() is threading.main_thread():
+        previous, installed = signal.signal(signal.SIGTERM, _terminated), True
     try:
         return int(run() or 0)
     except (MdotError, OSError) as exc:
@@ -37,6 +50,9 @@ def _exit_code(run, prog: str) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if installed:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 def main(argv: list[str] | None = None) -> int:

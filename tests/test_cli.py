@@ -61,3 +61,30 @@ def test_python_m_tools_end_bad_input_with_one_line(tmp_path):
                          capture_output=True, text=True)
     assert out.returncode == 1
     assert out.stderr.strip() == f"python -m training.train: error: {tmp_path / 'none.yaml'}: no such training config"
+
+
+def test_sigterm_stops_a_command_like_ctrl_c(tmp_path):
+    """SIGTERM raises KeyboardInterrupt in the command, so its clean-up (outputs closed, recording
+    written) runs and the exit is 130, as after Ctrl-C; the previous handler is restored afterwards."""
+    import signal
+    import time
+
+    done = tmp_path / "cleaned_up"
+    code = ("import signal, sys, time\n"
+            "from mdot_live.cli import run_tool\n"
+            "def tool(argv):\n"
+            "    try:\n"
+            "        print('ready', flush=True)\n"
+            "        time.sleep(30)\n"
+            "    finally:\n"
+            f"        open({str(done)!r}, 'w').write('yes')\n"
+            "rc = run_tool(tool, 'tool')\n"
+            "assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL\n"
+            "sys.exit(rc)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=20)
+    assert p.returncode == 130 and "tool: interrupted" in err, err
+    assert done.read_text() == "yes" and time.monotonic() - t0 < 10
