@@ -263,7 +263,9 @@ def load_style_classifier(path: str | Path | None = None) -> StyleClassifier:
     try:
         blob = torch.load(io.BytesIO(path.read_bytes()), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for truncated or foreign files
-        raise CheckpointError(f"{path}: not a readable style classifier ({exc})") from exc
+        # (not torch's own text: it advises weights_only=False, which would let the file run code)
+        raise CheckpointError(f"{path}: not a readable style classifier (truncated, damaged, or not a "
+                              f"weights-only torch file: {type(exc).__name__})") from exc
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a style classifier file (format tag missing)")
     if blob.get("version") != VERSION:
