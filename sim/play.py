@@ -32,6 +32,8 @@ def load_dance(path: str | Path) -> Motion:
     if missing:
         raise DataError(f"{path}: missing key(s) {', '.join(missing)} (a prepared sequence has rotations, "
                         "root_translation, fps)")
+    if not (np.isfinite(data["rotations"]).all() and np.isfinite(data["root_translation"]).all()):
+        raise DataError(f"{path}: contains NaN or infinite values")
     return Motion(data["rotations"], data["root_translation"], float(data["fps"]),
                   meta={"source": str(path), "style": str(data["style"]) if "style" in data else ""})
 

@@ -65,6 +65,11 @@ def test_prepared_cache_format_and_bad_files(tmp_path):
     np.savez(tmp_path / "half.npz", rotations=m.rotations)
     with pytest.raises(DataError, match="half.npz: missing key.s. root_translation, fps"):
         load_dance(tmp_path / "half.npz")
+    rot = m.rotations.copy()
+    rot[10, 5] = np.nan                                  # as load_npz refuses for AIST++ files
+    np.savez(tmp_path / "nan.npz", rotations=rot, root_translation=m.root_translation, fps=25)
+    with pytest.raises(DataError, match="nan.npz: contains NaN"):
+        load_dance(tmp_path / "nan.npz")
 
 
 def test_self_collision_and_fall_detectors_fire():
