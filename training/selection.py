@@ -241,4 +241,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from mdot_live.cli import run_tool
+
+    raise SystemExit(run_tool(main, "python -m training.selection"))
