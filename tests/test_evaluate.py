@@ -123,6 +123,14 @@ def test_pipeline_end_to_end(tmp_path, tiny_classifier):
     assert ev.new_music["on beat"]["beat_matching_minus_chance"]["all"] > 0.4
     assert ev.new_music["off beat"]["beat_matching_minus_chance"]["all"] < 0.0
 
+    # a row's figures do not depend on the other rows: "off beat" alone scores as it did beside "on beat"
+    alone = E.evaluate(reference=reference, ground_truth={}, generators={"off beat": gens["off beat"]},
+                       test_sequences=test, classifier=tiny_classifier, new_music=new, cfg=cfg, log=lambda s: None)
+    for metric in ("fid", "diversity", "multimodality"):
+        assert alone.results["off beat"][metric] == off[metric]
+    assert alone.new_music["off beat"]["diversity"] == ev.new_music["off beat"]["diversity"]
+    assert off["fid"]["all"] != on["fid"]["all"]
+
     paths = E.write_report(ev, tmp_path / "report", sequences=test,
                            paper_rows={"on beat": "MDOT-Net (Ours)", "Ground truth": "Ground Truth"})
     blob = json.loads(paths["json"].read_text())

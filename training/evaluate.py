@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -224,6 +225,17 @@ class _Features:
     deep: dict[str, np.ndarray] = field(default_factory=dict)
     kinetic: dict[str, np.ndarray] = field(default_factory=dict)
     geometric: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _row_rng(cfg: EvalConfig, table: str) -> np.random.Generator:
+    """The random draws of one method's row (clips, FID subsets, diversity and multimodality trials).
+
+    Every row of a table starts from the same seed: a method's figures do not depend on which other
+    methods are in the report or their order, and methods with the same dances per song (every
+    generator: ``n_seeds`` per test song) are scored on the same clip windows (common random numbers,
+    so their differences are not clip luck).
+    """
+    return np.random.default_rng([cfg.seed, zlib.crc32(table.encode())])
 
 
 def _pool_features(dances: Sequence[Dance], styles: Sequence[str], n: int, rng: np.random.Generator,
@@ -427,15 +439,16 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
     for name, dances in [("Ground truth (train split)", list(reference)), *all_dances.items()]:
         tm = time.time()
         is_gen = name in generators
+        row_rng = _row_rng(cfg, "test")
         res: dict[str, dict[str, object]] = {}
         if name != "Ground truth (train split)":
             res.update(_beat_metrics(dances, cfg))
         feats = ref_self if name == "Ground truth (train split)" else _pool_features(
-            dances, _styles_of(dances), n_pool, rng, classifier)
+            dances, _styles_of(dances), n_pool, row_rng, classifier)
         own_styles = {d.style for d in dances if not d.cross_style}
-        res.update(_fid_metrics(feats, ref_feats, cfg, rng, pooled_styles=own_styles))
+        res.update(_fid_metrics(feats, ref_feats, cfg, row_rng, pooled_styles=own_styles))
         if name != "Ground truth (train split)":
-            res.update(_spread_metrics(dances, classifier, cfg, rng, multimodal=is_gen))
+            res.update(_spread_metrics(dances, classifier, cfg, row_rng, multimodal=is_gen))
         res.update(_physical_metrics(dances, data_speed, data_accel))
         results[name] = {k: v for k, v in res.items() if v}
         log(f"  scored {name} in {time.time() - tm:.1f} s")
@@ -446,7 +459,7 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
                 continue  # controls are defined on the test songs only
             dances = generate_dances(spec[0], spec[1], new_music, name, cfg.n_seeds, all_styles=True)
             res = _beat_metrics(dances, cfg)
-            res.update(_spread_metrics(dances, classifier, cfg, rng, multimodal=True))
+            res.update(_spread_metrics(dances, classifier, cfg, _row_rng(cfg, "new music"), multimodal=True))
             out.new_music[name] = {k: v for k, v in res.items() if v}
             out.new_music_dances[name] = dances
             log(f"  new music: {name} ({len(dances)} dances)")
