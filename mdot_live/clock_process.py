@@ -83,9 +83,20 @@ def wait_for_bell(bell, parent_pid: int) -> bool:
     return os.getppid() == parent_pid
 
 
+def ignore_stop_signals() -> None:
+    """In a child process: leave Ctrl-C (SIGINT) and SIGTERM to the parent, which closes its children.
+
+    A stop signal sent to the whole process group (Ctrl-C, ``kill -- -PGID``, systemd or ``docker
+    stop``) would otherwise kill a robot child where it stands, servos torqued in the pose of the
+    moment, before the parent could ease them to rest.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def clock_main(ring, cstate, cbell, slot_args, conn) -> None:
     """The clock process: hand each queued pose to the sink's slot when it is due."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ignore_stop_signals()
     jitter: deque = deque(maxlen=JITTER_CAPACITY)
     misses: deque = deque(maxlen=JITTER_CAPACITY)
     conn.send(("ready", os.getpid()))

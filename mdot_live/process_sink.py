@@ -28,7 +28,8 @@ Failure and shutdown:
   :class:`~mdot_live.errors.MdotError` subclass (others as ``MdotError``), the message naming the
   sink (``"simulator process (pid N): ..."``) with the child's traceback as a note;
 - a child that dies without a word (a crash, a kill) is an ``MdotError`` with its exit code;
-- the children ignore SIGINT, so Ctrl-C reaches only the parent, whose clean-up calls
+- the children ignore SIGINT and SIGTERM, so Ctrl-C or a stop sent to the whole process group
+  reaches only the parent (which turns SIGTERM into the same clean stop), whose clean-up calls
   :meth:`close`: the clock process hands over every pose still queued, on time, and exits; the
   sink's process takes the last pose, closes its sink (the simulated robot eases to rest, a video
   file is finished) and exits, and the parent joins them. A child whose parent vanished closes
@@ -40,7 +41,6 @@ from __future__ import annotations
 import importlib
 import multiprocessing as mp
 import os
-import signal
 import time
 from multiprocessing.connection import wait as wait_any
 from typing import Callable
@@ -48,7 +48,7 @@ from typing import Callable
 import numpy as np
 
 from mdot_live.clock_process import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, N_COUNTERS, SENT, SEQ, SKIPPED,
-                                     TARDY, SlotWriter, clock_main, error_message, wait_for_bell)
+                                     TARDY, SlotWriter, clock_main, error_message, ignore_stop_signals, wait_for_bell)
 from mdot_live.errors import MdotError
 from mdot_live.sinks import POSE_ROW
 from mdot_live.skeleton import NUM_JOINTS
@@ -71,7 +71,7 @@ def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]
 
 def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn) -> None:
     """The sink's process: build and open the sink, send the newest pose until told to close."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it closes us
+    ignore_stop_signals()  # Ctrl-C and SIGTERM are the parent's: it closes us
     parent_pid = os.getppid()
     slot = np.frombuffer(row, dtype=np.float32)
     try:

@@ -94,10 +94,15 @@ def test_a_child_that_dies_is_an_error_with_its_exit_code(tmp_path):
         sink.close()
 
 
-def test_ctrl_c_is_the_parents_and_close_still_closes_the_child(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_stop_signals_are_the_parents_and_close_still_closes_the_child(tmp_path, signum):
+    # SIGINT: a terminal's Ctrl-C to the whole process group; SIGTERM: systemd, docker stop or
+    # `kill -- -PGID`. Either must leave the child (a robot: servos torqued) to the parent's close.
     log = str(tmp_path / "log")
-    sink = ProcessSink(LogSink, {"log": log}, name="simulator").open()
-    os.kill(sink.pid, signal.SIGINT)  # what a terminal's Ctrl-C sends the whole process group
+    sink = ProcessSink(ClockLogSink, {"log": log}, name="robot", clocked=True, ring_slots=16).open()
+    sink.start_clock(time.perf_counter() + 0.05, 0.02)
+    os.kill(sink.pid, signum)
+    os.kill(sink.clock_pid, signum)
     time.sleep(0.2)
     sink.send(ROT, TRANS, 0.5)
     sink.close()
