@@ -300,7 +300,8 @@ class MicSource(AudioSource):
         try:
             info = sd.query_devices(self.device, kind="input")
         except (ValueError, sd.PortAudioError) as exc:
-            raise AudioError(f"no audio input device {self.device!r}: {exc} (see `mdot devices`)") from exc
+            which = "no default audio input device" if self.device is None else f"no audio input device {self.device!r}"
+            raise AudioError(f"{which}: {exc} (see `mdot devices`)") from exc
         self.name = f"input device {info['index'] if 'index' in info else self.device!r} ({info['name']})"
         channels = min(int(info["max_input_channels"]), 2)
         if channels < 1:

@@ -204,6 +204,11 @@ def test_missing_and_busy_devices_give_clear_errors(monkeypatch):
     monkeypatch.setitem(sys.modules, "sounddevice", fake_sounddevice())
     with pytest.raises(AudioError, match="no audio input device 7"):
         MicSource(7, sr=SR).open()
+    sd = fake_sounddevice()
+    sd.query_devices = lambda device=None, kind=None: (_ for _ in ()).throw(sd.PortAudioError("Error querying device -1"))
+    monkeypatch.setitem(sys.modules, "sounddevice", sd)
+    with pytest.raises(AudioError, match=r"^no default audio input device: Error querying device -1"):
+        MicSource(None, sr=SR).open()  # a machine with no input at all
     monkeypatch.setitem(sys.modules, "sounddevice", fake_sounddevice(busy=True))
     with pytest.raises(AudioError, match=r"cannot open input device 0 \(Fake Mic\).*busy"):
         MicSource(0, sr=SR).open()

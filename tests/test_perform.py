@@ -88,7 +88,11 @@ def test_missing_and_busy_microphones_are_clear_errors(fake_generator, monkeypat
 
 
 @pytest.mark.parametrize("extra,message", [(["--rate", "500"], "--rate"),
-                                           (["--no-record"], "conflicts")])
+                                           (["--no-record"], "conflicts"),
+                                           (["--tempo-bpm", "0"], "--tempo-bpm must be above 0, got 0"),
+                                           (["--tempo-bpm", "-90"], "--tempo-bpm must be above 0"),
+                                           (["--duration-s", "0"], "--duration-s must be above 0 s"),
+                                           (["--duration-s", "-1"], "--duration-s must be above 0 s")])
 def test_bad_options_are_refused(fake_generator, song, tmp_path, capsys, extra, message):
     assert main(perform_args(song, tmp_path / "y.npz", *extra)) == 1
     assert message in capsys.readouterr().err
@@ -235,3 +239,17 @@ def test_realtime_refusal_tries_on_a_thread_of_its_own():
     before = os.sched_getscheduler(0)
     realtime_refusal(10)  # allowed or not, the calling thread keeps its policy
     assert os.sched_getscheduler(0) == before
+
+
+def test_the_summary_of_a_silent_performance_has_no_dangling_parts():
+    import types
+
+    from mdot_live.commands.perform import summary
+
+    silent = types.SimpleNamespace(latency_ms=lambda: np.zeros(0), step_ms=[], jitter_p50_ms=0.1, jitter_p99_ms=0.2,
+                                   duration_s=5.0, style=None, style_note="", beats=[], ticks=250, underruns=0,
+                                   dropped_blocks=0, overflows=0)
+    lines = summary(silent).splitlines()
+    assert lines[1].strip() == "no beat reached the output"
+    danced = types.SimpleNamespace(**{**vars(silent), "latency_ms": lambda: np.array([1.0, 3.0]), "step_ms": [2.0, 4.0]})
+    assert "; model step p50 3.00 ms" in summary(danced).splitlines()[1]

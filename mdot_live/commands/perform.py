@@ -62,7 +62,8 @@ def demo_music(style: str, *, duration_s: float, tempo_bpm: float | None, sr: in
 
     style = DEMO_DEFAULT_STYLE if style == "auto" else style
     meter, bpm = DEMO_MUSIC[style]
-    music = synth_music(bpm=tempo_bpm or bpm, meter=meter, duration_s=duration_s, sr=sr, seed=seed, start_s=0.5)
+    music = synth_music(bpm=bpm if tempo_bpm is None else tempo_bpm, meter=meter, duration_s=duration_s, sr=sr,
+                        seed=seed, start_s=0.5)
     return music, style
 
 
@@ -83,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {args.rate:g}")
     if args.input == "mic" and args.fast:
         raise ConfigError("--fast applies to files and the demo, not to a microphone")
+    if args.tempo_bpm is not None and not args.tempo_bpm > 0:
+        raise ConfigError(f"--tempo-bpm must be above 0, got {args.tempo_bpm:g}")
+    if not args.duration_s > 0:
+        raise ConfigError(f"--duration-s must be above 0 s, got {args.duration_s:g}")
     gen = Generator.load(args.checkpoint)
     sr = gen.feature_config.sr
     style_hint = None
@@ -186,6 +191,6 @@ def summary(report) -> str:
     jit = (f", control jitter p50 {report.jitter_p50_ms:.2f} ms p99 {report.jitter_p99_ms:.2f} ms"
            if np.isfinite(report.jitter_p99_ms) else "")
     return (f"  {report.duration_s:.1f} s of audio, style {report.style or '-'} ({report.style_note or 'no beat'}), "
-            f"{len(report.beats)} beats danced\n  {lat_txt}; {step_txt}\n"
+            f"{len(report.beats)} beats danced\n  {'; '.join(t for t in (lat_txt, step_txt) if t)}\n"
             f"  {report.ticks} control ticks, {report.underruns} underruns{jit}; "
             f"{report.dropped_blocks} dropped blocks, {report.overflows} overflows")
