@@ -420,12 +420,12 @@ class Performance:
             return
         from mdot_live.sinks import StatusLine
 
-        last = self.beats[-1] if self.beats else None
-        lat = None
-        if last is not None:
-            pose_s = self.control.marker_times.get(last.index)
+        lat = None  # the latest beat whose first pose has left (the newest is announced ahead of it)
+        for beat in reversed(self.beats[-4:]):
+            pose_s = self.control.marker_times.get(beat.index)
             if pose_s is not None:
-                lat = (pose_s - last.time_s) * 1e3
+                lat = (pose_s - beat.time_s) * 1e3
+                break
         self.status.show(StatusLine.format(
             time_s=time_s, tempo_bpm=self.tracker.tempo_bpm, beats=len(self.beats), latency_ms=lat,
             dropped_blocks=self.source.stats.dropped_blocks + self.source.stats.overflows,

@@ -326,3 +326,23 @@ def test_background_sink_sends_the_newest_pose_and_reraises_errors():
     broken.send(rot, trans, 0.0)
     with pytest.raises(RuntimeError, match="sink broke"):
         broken.close()
+
+
+def test_the_status_line_shows_the_latest_beat_whose_pose_has_left():
+    # the newest beat is announced 0.12 s ahead: a redraw in between shows the one before it,
+    # not "-" (at 120 BPM with 0.5 s redraws that happened for seconds on end)
+    import io
+    import types
+
+    from mdot_live.sinks import StatusLine
+    from mdot_live.stream import Performance
+
+    out = io.StringIO()
+    beats = [types.SimpleNamespace(index=i, time_s=0.5 * i) for i in range(3)]
+    fake = types.SimpleNamespace(
+        status=StatusLine(out), beats=beats, style="cha-cha", tracker=types.SimpleNamespace(tempo_bpm=120.0),
+        control=types.SimpleNamespace(marker_times={0: 0.004, 1: 0.507}),  # beat 2 not played yet
+        source=types.SimpleNamespace(stats=types.SimpleNamespace(dropped_blocks=0, overflows=0)),
+        _underruns_now=lambda: 0)
+    Performance._show_status(fake, 0.9)
+    assert "beat->pose   +7.0 ms" in out.getvalue()
