@@ -139,10 +139,17 @@ def reference_beats(path: Path, y: np.ndarray, sr: int, gen, hint_s: float) -> t
     return fixed, note
 
 
+def style_tempo_prior_bpm(generator, style: str) -> float | None:
+    """The tempo (BPM) of ``style``'s median beat interval in the generator's training data (the
+    checkpoint's ``beat_interval_hint_s``); None for "auto" or a checkpoint without it."""
+    if style == "auto":
+        return None
+    hint = generator.beat_interval_hint_s(style)
+    return None if hint is None else 60.0 / hint
+
+
 def danced_span_s(song_dir: Path) -> tuple[float, float]:
     """A dataset song's danced span (s) from its ``config.json`` (frames at 25 fps)."""
-    import json
-
     from mdot_live.errors import DataError
 
     try:
@@ -252,7 +259,7 @@ def main() -> None:
 
     from mdot_live.generator import Generator
     from mdot_live.paths import cache_dir
-    from mdot_live.stream import PerformanceConfig, style_tempo_prior_bpm
+    from mdot_live.stream import PerformanceConfig
 
     if args.report is None:
         args.report = cache_dir() / "prepared" / "report.json"
@@ -315,7 +322,7 @@ def main() -> None:
         fmean = {k: np.mean([a[k][0] for _, a in sel]) for k in sel[0][1]}
         print(f"mean over {len(sel)} {group} songs: "
               + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} ({v[0] - v[1]:+.3f})" for k, v in mean.items())
-              + "; " + ", ".join(f"{a} - {b} BM {100 * (mean[a][0] - mean[b][0]):+.1f} points" for a, b in pairs)
+              + "".join(f"; {a} - {b} BM {100 * (mean[a][0] - mean[b][0]):+.1f} points" for a, b in pairs)
               + "; tracker F " + ", ".join(f"{k} {v:.3f}" for k, v in fmean.items())
               + "; median over the songs of the dance beats' median offset from the beat (ms): "
               + ", ".join(f"{k} {v:+.0f}" for k, v in med.items()), flush=True)

@@ -76,8 +76,13 @@ def read_npz(path: str | Path, what: str = "motion") -> dict[str, np.ndarray]:
 
 def load_npz(path: str | Path) -> Motion:
     """Read an AIST++-style ``.npz``; a missing file or key or a wrong shape raises ``DataError``."""
+    return motion_from_aist(read_npz(path), path)
+
+
+def motion_from_aist(data: dict[str, np.ndarray], path: str | Path) -> Motion:
+    """The :class:`Motion` of the arrays of an AIST++-style ``.npz`` read from ``path`` (named in
+    errors): a missing key, a wrong shape or a NaN raises ``DataError``."""
     path = Path(path)
-    data = read_npz(path)
     missing = [k for k in ("smpl_poses", "smpl_trans") if k not in data]
     if missing:
         raise DataError(f"{path}: missing key(s) {', '.join(missing)} (expected AIST++ keys)")

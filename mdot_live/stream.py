@@ -38,19 +38,10 @@ from mdot_live.errors import AudioError, ConfigError
 from mdot_live.scheduler import Scheduler
 
 __all__ = ["BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
-           "STYLE_DECISION_BEATS", "style_tempo_prior_bpm"]
+           "STYLE_DECISION_BEATS"]
 
 STYLE_DECISION_BEATS = 8
 """With ``style="auto"``, beats the tracker gets to guess the meter before 4/4 is assumed."""
-
-
-def style_tempo_prior_bpm(generator, style: str) -> float | None:
-    """The tempo (BPM) of ``style``'s median beat interval in the generator's training data (the
-    checkpoint's ``beat_interval_hint_s``); None for "auto" or a checkpoint without it."""
-    if style == "auto":
-        return None
-    hint = generator.beat_interval_hint_s(style)
-    return None if hint is None else 60.0 / hint
 
 
 @dataclass(frozen=True)

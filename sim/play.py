@@ -18,7 +18,7 @@ import numpy as np
 
 from mdot_live import rotations as R
 from mdot_live.errors import DataError
-from mdot_live.motion import Motion, load_npz, read_npz
+from mdot_live.motion import Motion, motion_from_aist, read_npz
 from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS
 
 
@@ -27,7 +27,7 @@ def load_dance(path: str | Path) -> Motion:
     path = Path(path)
     data = read_npz(path, "dance")
     if "rotations" not in data:
-        return load_npz(path)
+        return motion_from_aist(data, path)
     missing = [k for k in ("root_translation", "fps") if k not in data]
     if missing:
         raise DataError(f"{path}: missing key(s) {', '.join(missing)} (a prepared sequence has rotations, "

@@ -46,6 +46,10 @@ def _epoch_of(path: str | Path) -> int:
     return int(Path(path).stem.split("_")[-1])
 
 
+NONE_DIVERSE = ": none is, so among all"
+"""How a rule's note ends when no checkpoint met the diversity floor (all then compete)."""
+
+
 def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None) -> tuple[str, str]:
     """The checkpoint of a :func:`score_checkpoints` table with the lowest validation FID (the rule).
 
@@ -58,7 +62,7 @@ def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None) -
         floor = min_diversity * table["ground truth"]["diversity"]
         diverse = [p for p in runs if table[p].get("diversity", -np.inf) >= floor]
         rule = f"{RULE}, among those with diversity >= {min_diversity:.0%} of the ground truth's ({floor:.2f})"
-        runs, rule = (diverse, rule) if diverse else (runs, rule + ": none is, so among all")
+        runs, rule = (diverse, rule) if diverse else (runs, rule + NONE_DIVERSE)
     return min(runs, key=lambda p: table[p].get("fid", np.inf)), rule
 
 
@@ -182,7 +186,7 @@ def run_candidates(run_dir: str | Path, *, validation: Sequence[str] = VALIDATIO
     table = _stored_scores(run_dir, sorted(run_dir.glob("epoch_*.pt"), key=_epoch_of), validation)
     picks = [_lowest_fid(table)[0]]
     best, rule = _lowest_fid(table, min_diversity=floor)
-    if not rule.endswith("so among all"):
+    if not rule.endswith(NONE_DIVERSE):
         picks.append(best)
     return [Path(p) for p in dict.fromkeys(picks)]
 
