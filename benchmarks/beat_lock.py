@@ -148,17 +148,6 @@ def style_tempo_prior_bpm(generator, style: str) -> float | None:
     return None if hint is None else 60.0 / hint
 
 
-def danced_span_s(song_dir: Path) -> tuple[float, float]:
-    """A dataset song's danced span (s) from its ``config.json`` (frames at 25 fps)."""
-    from mdot_live.errors import DataError
-
-    try:
-        conf = json.loads((song_dir / "config.json").read_text())
-        return conf["start_position"] / 25.0, conf["end_position"] / 25.0
-    except (OSError, KeyError, TypeError, ValueError) as exc:
-        raise DataError(f"{song_dir / 'config.json'}: no danced span ({exc})") from exc
-
-
 def songs(args, sr, gen):
     """(name, style, y, reference beats, note, danced span or None) for every song to score."""
     import yaml
@@ -166,6 +155,7 @@ def songs(args, sr, gen):
     from mdot_live.commands.perform import DEMO_MUSIC, demo_music
     from mdot_live.features import load_audio
     from mdot_live.paths import CONFIG_DIR, shared_dance_dataset
+    from training.dataset import danced_span_s
 
     out = []
     data = None if args.no_dataset else shared_dance_dataset()

@@ -9,7 +9,8 @@ import pytest
 
 from mdot_live.errors import DataError
 from training.dataset import (
-    check_song_duration, list_sequences, load_sequence, song_duration_s, style_of, write_sequence,
+    check_song_duration, danced_span_frames, danced_span_s, list_sequences, load_sequence, song_duration_s,
+    style_of, write_sequence,
 )
 
 
@@ -31,6 +32,8 @@ def test_load_sequence_with_audio(tmp_path, rng):
     assert seq.has_audio and seq.audio_path == folder / "audio.mp3"
     assert song_duration_s(seq.audio_path) == pytest.approx(3.0, abs=0.05)
     check_song_duration(seq, song_duration_s(seq.audio_path))  # 41 frames = 1.64 s < 3 s
+    assert danced_span_frames(folder) == (10, 41)
+    assert danced_span_s(folder) == (0.4, 1.64)  # 25 fps frames of the song
 
 
 def test_motion_only_folder(tmp_path, rng):
@@ -122,12 +125,19 @@ def test_zero_length_motion(tmp_path, rng):
     ({"start_position": 0.5, "end_position": 20}, "whole number"),
     ([1, 2], "must be an object"),
 ])
-def test_bad_config(tmp_path, rng, cfg, message):
+@pytest.mark.parametrize("read", [load_sequence, danced_span_frames, danced_span_s])
+def test_bad_config(tmp_path, rng, cfg, message, read):
     folder = _good(tmp_path, rng)
     (folder / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(DataError, match=message) as info:
-        load_sequence(folder)
+        read(folder)
     assert "config.json" in str(info.value)
+
+
+def test_danced_span_of_missing_config_names_it(tmp_path):
+    (tmp_path / "DANCE_W_2").mkdir()
+    with pytest.raises(DataError, match=r"DANCE_W_2/config.json: missing file"):
+        danced_span_s(tmp_path / "DANCE_W_2")
 
 
 def test_song_shorter_than_span(tmp_path, rng):

@@ -28,6 +28,8 @@ __all__ = [
     "STYLES",
     "TangSequence",
     "check_song_duration",
+    "danced_span_frames",
+    "danced_span_s",
     "list_sequences",
     "load_sequence",
     "song_duration_s",
@@ -124,6 +126,33 @@ def _array(value: object, what: str, shape: tuple, path: Path) -> np.ndarray:
     return arr
 
 
+def danced_span_frames(folder: str | Path) -> tuple[int, int]:
+    """The danced span ``(start_position, end_position)`` of a ``DANCE_*`` folder's song, read
+    from its ``config.json`` (25 fps frames of the song).
+
+    Raises
+    ------
+    DataError
+        Naming ``config.json``: missing, malformed JSON, not an object with both keys, a position
+        that is not a whole number, or a span that is empty or negative.
+    """
+    cfg_path = Path(folder) / "config.json"
+    cfg = _read_json(cfg_path)
+    if not isinstance(cfg, dict) or not {"start_position", "end_position"} <= set(cfg):
+        raise DataError(f"{cfg_path}: must be an object with start_position and end_position")
+    start = _as_int(cfg["start_position"], "start_position", cfg_path)
+    end = _as_int(cfg["end_position"], "end_position", cfg_path)
+    if start < 0 or end <= start:
+        raise DataError(f"{cfg_path}: span [{start}, {end}] is empty or negative")
+    return start, end
+
+
+def danced_span_s(folder: str | Path) -> tuple[float, float]:
+    """:func:`danced_span_frames` in seconds of the song (``/ DANCE_FPS``); the same DataErrors."""
+    start, end = danced_span_frames(folder)
+    return start / DANCE_FPS, end / DANCE_FPS
+
+
 def load_sequence(folder: str | Path) -> TangSequence:
     """Load and validate one ``DANCE_*`` folder.
 
@@ -138,14 +167,7 @@ def load_sequence(folder: str | Path) -> TangSequence:
     if not folder.is_dir():
         raise DataError(f"{folder}: sequence folder not found")
     style = style_of(folder.name)
-    cfg_path = folder / "config.json"
-    cfg = _read_json(cfg_path)
-    if not isinstance(cfg, dict) or not {"start_position", "end_position"} <= set(cfg):
-        raise DataError(f"{cfg_path}: must be an object with start_position and end_position")
-    start = _as_int(cfg["start_position"], "start_position", cfg_path)
-    end = _as_int(cfg["end_position"], "end_position", cfg_path)
-    if start < 0 or end <= start:
-        raise DataError(f"{cfg_path}: span [{start}, {end}] is empty or negative")
+    start, end = danced_span_frames(folder)
 
     sk_path = folder / "skeletons.json"
     sk = _read_json(sk_path)

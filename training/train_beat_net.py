@@ -43,6 +43,7 @@ from mdot_live.beats import INPUT_RECIPES, whole_file_inputs  # noqa: E402
 from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats  # noqa: E402
 from mdot_live.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 from mdot_live.synth import beat_grid, click_track, synth_music  # noqa: E402
+from training.dataset import danced_span_s  # noqa: E402
 
 N_FOLDS = 2
 
@@ -130,10 +131,8 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[flo
             if verbose and time.time() - t0 > 1:
                 print(f"  {name}: {len(d['frames'])} frames ({time.time() - t0:.0f} s)", flush=True)
             # Every fourth song is kept out of all training, for an honest check on dance music.
-            conf = json.loads((song.parent / "config.json").read_text())
-            span_s = (conf["start_position"] / 25.0, conf["end_position"] / 25.0)  # danced part, 25 fps frames
             items.append({"name": name, "source": "dance_test" if held_out else "dance", "fold": -1,
-                          "span_s": span_s, **d})
+                          "span_s": danced_span_s(song.parent), **d})
         fix_dance_beat_levels([i for i in items if i["source"] in ("dance", "dance_test")], config, verbose=verbose)
         for it in [i for i in items if i["source"] == "dance"]:
             song = dance_root / it["name"] / "audio.mp3"
