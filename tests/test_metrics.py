@@ -52,6 +52,16 @@ def test_beat_matching_window_is_two_frames():
     assert np.isnan(M.beat_matching(np.array([]), beats).ratio)
 
 
+def test_nearest_distance_any_shape_and_order(rng):
+    ref = rng.permutation(np.array([0.5, 1.0, 2.0, 4.0]))
+    times = np.array([[0.0, 0.7, 0.8], [1.5, 3.1, 9.0]])
+    want = np.array([[0.5, 0.2, 0.2], [0.5, 0.9, 5.0]])
+    assert np.allclose(M.nearest_distance(times, ref), want, atol=1e-12)
+    brute = np.abs(times[..., None] - ref).min(axis=-1)
+    assert np.array_equal(M.nearest_distance(times, ref), brute)
+    assert np.all(np.isinf(M.nearest_distance(times, np.array([]))))
+
+
 def test_half_beat_shift_scores_no_better_than_chance():
     pos, beats = pulsed_positions(shift_frames=PERIOD_FRAMES / 2)
     db = M.dance_beats(pos, FPS)

@@ -50,6 +50,7 @@ __all__ = [
     "kinetic_features",
     "mean_joint_speed",
     "mean_pairwise_distance",
+    "nearest_distance",
     "pfc_score",
     "resample_motion",
     "speed_accel_percentiles",
@@ -156,8 +157,10 @@ class BeatMatch:
         return BeatMatch(self.matched + other.matched, self.total + other.total)
 
 
-def _nearest_distance(times_s: np.ndarray, reference_s: np.ndarray) -> np.ndarray:
-    """Distance (s) from each of ``times_s`` to the nearest of ``reference_s`` (inf if none)."""
+def nearest_distance(times_s: np.ndarray, reference_s: np.ndarray) -> np.ndarray:
+    """Distance (s) from each of ``times_s`` (any shape) to the nearest of ``reference_s`` (any
+    order; inf if there is none): the beat distance of :func:`beat_matching`, the Beat Align
+    Score and the re-timing's accent rewards (:func:`training.retime.fit_warp`)."""
     times_s = np.asarray(times_s, dtype=np.float64)
     ref = np.sort(np.asarray(reference_s, dtype=np.float64))
     if ref.size == 0:
@@ -180,7 +183,7 @@ def beat_matching(dance_beats_s: np.ndarray, music_beats_s: np.ndarray, *,
         Half-width of the match window; +-2 frames at 25 fps = 0.08 s by default. A tiny slack
         (1e-9 s) keeps beats exactly 2 frames apart matched despite rounding.
     """
-    d = _nearest_distance(dance_beats_s, music_beats_s)
+    d = nearest_distance(dance_beats_s, music_beats_s)
     return BeatMatch(float(np.sum(d <= tolerance_s + 1e-9)), int(d.size))
 
 
@@ -228,7 +231,7 @@ def beat_align_score(dance_beats_s: np.ndarray, music_beats_s: np.ndarray, *,
     (3 frames at 60 fps, 1.25 frames at 25 fps). nan when there is no dance beat. Use dance beats
     from :func:`dance_beats` with ``smooth_s=BEAT_ALIGN_SMOOTH_S`` for the standard form.
     """
-    d = _nearest_distance(dance_beats_s, music_beats_s)
+    d = nearest_distance(dance_beats_s, music_beats_s)
     if d.size == 0:
         return float("nan")
     return float(np.mean(np.exp(-d ** 2 / (2 * sigma_s ** 2))))

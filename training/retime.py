@@ -19,6 +19,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from mdot_live import rotations as R
+from training.metrics import beat_matching, beat_matching_chance, nearest_distance
 
 __all__ = ["TimeWarp", "fit_warp", "resample_motion_at", "timing_evidence"]
 
@@ -58,14 +59,6 @@ class TimeWarp:
                 "rate_std": float(r.std()), "shift_mean_abs_s": float(np.abs(shift).mean()),
                 "shift_min_s": float(shift.min()), "shift_max_s": float(shift.max()),
                 "pairs": int(len(self.pairs_raw_s))}
-
-
-def _nearest_distance(times_s: np.ndarray, reference_s: np.ndarray) -> np.ndarray:
-    ref = np.sort(reference_s)
-    idx = np.searchsorted(ref, times_s)
-    lo = ref[np.clip(idx - 1, 0, ref.size - 1)]
-    hi = ref[np.clip(idx, 0, ref.size - 1)]
-    return np.minimum(np.abs(times_s - lo), np.abs(times_s - hi))
 
 
 def fit_warp(accents_s: np.ndarray, beats_s: np.ndarray, *, start_s: float, end_s: float,
@@ -111,7 +104,7 @@ def fit_warp(accents_s: np.ndarray, beats_s: np.ndarray, *, start_s: float, end_
     frame_of = np.clip(np.round((a - start_s) * fps).astype(int), 0, n - 1)
     reward = np.zeros((n, shifts.size))
     for f, t in zip(frame_of, a):
-        d = _nearest_distance(t + shifts, b)
+        d = nearest_distance(t + shifts, b)
         reward[f] += np.exp(-0.5 * (d / match_sigma_s) ** 2)
     reward -= shift_penalty * np.abs(shifts)[None, :]
     score = reward[0].copy()
@@ -138,7 +131,7 @@ def fit_warp(accents_s: np.ndarray, beats_s: np.ndarray, *, start_s: float, end_
     # Keep the smoothed path's mean shift equal to the DP path's (smoothing only rounds corners).
     tau += np.mean(grid + delta - tau)
     warped_a = np.interp(a, grid, tau)
-    matched = _nearest_distance(warped_a, b) <= 2.0 / fps + 1e-9
+    matched = nearest_distance(warped_a, b) <= 2.0 / fps + 1e-9
     idx = np.clip(np.searchsorted(b, warped_a), 1, max(b.size - 1, 1))
     near_b = np.where(np.abs(b[idx - 1] - warped_a) <= np.abs(b[np.minimum(idx, b.size - 1)] - warped_a),
                       b[idx - 1], b[np.minimum(idx, b.size - 1)]) if b.size > 1 else np.full_like(warped_a, b[0])
@@ -174,8 +167,6 @@ def timing_evidence(dance_beat_frames: np.ndarray, speed: np.ndarray, *, fps: fl
     the normalised cross-correlation of the song's onset strength with the negated joint speed
     (accents are speed minima) at lag 0 and at its best lag within ``+-max_lag_s``.
     """
-    from training.metrics import beat_matching, beat_matching_chance
-
     k = np.arange(n_frames, dtype=np.float64)
     readings = {
         "contiguous": start_s + k / fps,
