@@ -84,11 +84,12 @@ def test_ot_falls_on_synthetic_data(tmp_path):
     assert after < 0.7 * before, (before, after)
 
 
-def test_resume_continues_exactly(tmp_path):
+@pytest.mark.parametrize("replay", [0.0, 0.5])
+def test_resume_continues_exactly(tmp_path, replay):
     segs = _segments()
-    straight = train(tiny_config(tmp_path / "a", epochs=2), segments=segs, progress=False)
-    train(tiny_config(tmp_path / "b", epochs=1), segments=segs, progress=False)
-    resumed = train(tiny_config(tmp_path / "b", epochs=2), segments=segs, progress=False,
+    straight = train(tiny_config(tmp_path / "a", epochs=2, seed_replay=replay), segments=segs, progress=False)
+    train(tiny_config(tmp_path / "b", epochs=1, seed_replay=replay), segments=segs, progress=False)
+    resumed = train(tiny_config(tmp_path / "b", epochs=2, seed_replay=replay), segments=segs, progress=False,
                     resume=tmp_path / "b" / "run" / "last.pt")
     wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
     for k in wa:
@@ -98,6 +99,35 @@ def test_resume_continues_exactly(tmp_path):
     assert (tmp_path / "b" / "run" / "log.csv").read_text().count("\n") == meta["steps"] + 1
     with pytest.raises(CheckpointError, match="no training state"):
         train(tiny_config(tmp_path / "c", epochs=2), segments=segs, progress=False, resume=resumed)
+
+
+def test_seed_replay_starts_windows_from_generated_end_poses():
+    from mdot_live.model import heading_frame
+    from training.train import REPLAY_PER_STYLE
+
+    data = build_window_data(_segments(), beats_per_sample=2, context_beats=3)
+    trainer = Trainer(TrainConfig(batch_size=8, beats_per_sample=2, context_beats=3, n_gen=3, seed_replay=1.0,
+                                  model=dict(TINY_MODEL)), data)
+    batches = trainer._batches(0)
+    gen_b, real_b, noise = next(batches)  # empty buffer: real start poses
+    starts = trainer._epoch_plan(0)[1][:16]
+    torch.testing.assert_close(gen_b["seed_rotations"], window_batch(data, starts)["seed_rotations"])
+    trainer.train_step(gen_b, real_b, noise)
+    assert set(trainer.replay) == set(gen_b["style"].tolist())
+    for rot, trans in trainer.replay.values():
+        assert rot.shape[1:] == (24, 3, 3) and 0 < len(rot) <= REPLAY_PER_STYLE and not rot.requires_grad
+        cos, sin = heading_frame(rot[:, 0])  # canonical: facing +z, over the origin
+        torch.testing.assert_close(sin, torch.zeros_like(sin), atol=1e-5, rtol=0)
+        assert (cos > 0).all()
+        torch.testing.assert_close(trans[:, [0, 2]], torch.zeros(len(trans), 2), atol=1e-6, rtol=0)
+    gen_b, _, _ = next(batches)  # share 1.0: every start is a stored end pose of its own style
+    for j, style in enumerate(gen_b["style"].tolist()):
+        stored = trainer.replay[style][0]
+        assert (stored - gen_b["seed_rotations"][j]).abs().flatten(1).amax(1).min() == 0
+    with pytest.raises(ConfigError, match="seed_replay"):
+        TrainConfig(seed_replay=1.5)
+    with pytest.raises(ConfigError, match="seed_replay"):
+        TrainConfig(method="lstm_l2", seed_replay=0.5)
 
 
 def test_checkpoint_runs_in_the_generator(tmp_path):
@@ -164,7 +194,7 @@ def test_config_errors(tmp_path):
 @pytest.mark.parametrize("name,epochs,batch", [("mdot", 150, 128), ("no_gw", 150, 128), ("lstm_l2", 150, 128),
                                                ("wgan", 150, 128), ("mdot_v2", 50, 128), ("no_gw_v2", 50, 128),
                                                ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192),
-                                               ("mdot_v5", 50, 128)])
+                                               ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.paths import CONFIG_DIR
 

@@ -9,7 +9,8 @@ baselines of :mod:`training.baselines` on the same windows.
 A training sample is a *window* of ``beats_per_sample`` consecutive beats of one sequence:
 the generator gets, for each beat, the music of the interval that just ended and the duration of
 the coming one (causal, as live), after a warm-up of up to ``context_beats`` earlier beats, and
-continues from the real pose before the window. Generated and real windows are compared in the
+continues from the real pose before the window (with ``seed_replay``, a share of the windows
+continues from the last pose of a window generated in an earlier step instead). Generated and real windows are compared in the
 heading frame of that start pose. The data side of OT draws real windows of the same styles (from
 every training sequence, motion-only ones included).
 
@@ -44,6 +45,8 @@ __all__ = ["TrainConfig", "Trainer", "WindowData", "build_window_data", "train",
 
 STYLES: tuple[str, ...] = ("waltz", "tango", "cha-cha", "rumba")
 METHODS = ("mdot", "lstm_l2", "wgan")
+REPLAY_PER_STYLE = 512
+"""Generated end poses kept per style for ``seed_replay`` (a few steps' worth at m = 128)."""
 
 
 # ============================================================================ configuration
@@ -84,6 +87,7 @@ class TrainConfig:
     style_cost: float = 1.0             # extra OT cost (in mean data costs) for pairs of different styles
     cost_method: str = "trace"
     embed_dim: int = 32
+    seed_replay: float = 0.0            # share of generated windows started from an earlier generated window's last pose
     # WGAN baseline
     n_critic: int = 5
     gp_weight: float = 10.0
@@ -98,6 +102,10 @@ class TrainConfig:
             raise ConfigError(f"unknown optimizer {self.optimizer!r}; expected 'rmsprop' or 'adam'")
         if self.batch_size < 2 or self.beats_per_sample < 1 or self.context_beats < 0 or self.n_gen < 1:
             raise ConfigError("batch_size >= 2, beats_per_sample >= 1, context_beats >= 0 and n_gen >= 1 are required")
+        if not 0.0 <= self.seed_replay <= 1.0:
+            raise ConfigError(f"seed_replay must lie in [0, 1], got {self.seed_replay}")
+        if self.seed_replay > 0 and self.method != "mdot":
+            raise ConfigError(f"seed_replay is implemented for method 'mdot' only, not {self.method!r}")
 
     @property
     def uses_gw(self) -> bool:
@@ -375,6 +383,7 @@ class Trainer:
             self.ema = MDOTGenerator(self.model_config)
             self.ema.load_state_dict(self.model.state_dict())
             self.ema.requires_grad_(False)
+        self.replay: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}  # style id -> canonical end poses
         self.epoch = 0
         self.step = 0
         self.cpu_s = 0.0  # process CPU seconds of this run so far (the budget of --max-cpu-minutes)
@@ -407,7 +416,42 @@ class Trainer:
             per = m // self.world
             local = np.arange(self.rank * per, (self.rank + 1) * per)
             local = np.concatenate([local, local + m])  # this rank's part of both mini-batches
-            yield window_batch(self.data, starts[local]), window_batch(self.data, real[local]), noise[local]
+            gen_b = window_batch(self.data, starts[local])
+            if self.cfg.seed_replay > 0:  # drawn now, after the previous step has filled the buffer
+                self._replay_seeds(gen_b, styles, local)
+            yield gen_b, window_batch(self.data, real[local]), noise[local]
+
+    # ------------------------------------------------------------------ seed replay
+    def _replay_seeds(self, gen_b: dict, styles: np.ndarray, local: np.ndarray) -> None:
+        """Start a share ``seed_replay`` of the windows from generated end poses of their style.
+
+        Live, the decoder goes on from its own poses for a whole song, while a window otherwise
+        always starts from a real pose; over a song the model's small biases then add up (the
+        seventh round's checkpoints crouched ever deeper, docs/training.md "Eighth round"). A
+        replayed start is the last pose of a window generated in an earlier step (a replayed
+        window's end goes back in, so chains of windows form across steps), and OT then scores what
+        the generator does from its own states. Draws are functions of ``(seed, step)`` and of the
+        buffer, which every process fills from the gathered batch: resume and ``torchrun`` stay exact.
+        """
+        rng = np.random.default_rng([self.cfg.seed, self.step, 1])
+        use = rng.random(len(styles)) < self.cfg.seed_replay
+        where = rng.random(len(styles))
+        for j_local, j in enumerate(local):
+            buf = self.replay.get(int(styles[j]))
+            if use[j] and buf is not None:
+                i = int(where[j] * len(buf[0]))
+                gen_b["seed_rotations"][j_local] = buf[0][i]
+                gen_b["seed_translation"][j_local] = buf[1][i]
+
+    @torch.no_grad()
+    def _remember(self, rot: torch.Tensor, trans: torch.Tensor, style: torch.Tensor) -> None:
+        """Keep the last poses ``(B, 24, 3, 3)``, ``(B, 3)`` of generated windows, canonical, by style."""
+        rot, trans, _, _ = canonicalize(rot.detach(), trans.detach(), rot[:, None], trans[:, None])
+        for s in torch.unique(style).tolist():
+            sel = style == s
+            old_r, old_t = self.replay.get(s, (rot[:0], trans[:0]))
+            self.replay[s] = (torch.cat([old_r, rot[sel]])[-REPLAY_PER_STYLE:],
+                              torch.cat([old_t, trans[sel]])[-REPLAY_PER_STYLE:])
 
     # ------------------------------------------------------------------ pieces
     def _generate(self, b: dict, noise: torch.Tensor):
@@ -433,6 +477,9 @@ class Trainer:
             rot, trans = self._generate(gen_b, noise)
         g_rot, h_rot = self._halves(_gather(rot))
         g_tr, h_tr = self._halves(_gather(trans))
+        if cfg.seed_replay > 0:  # in the global batch order, so every process keeps the same buffer
+            self._remember(torch.cat([g_rot, h_rot])[:, -1], torch.cat([g_tr, h_tr])[:, -1],
+                           torch.cat(self._halves(_gather(gen_b["style"]))))
 
         def cost(ra, ta, rb, tb):
             return L.dance_cost_matrix(ra, ta, rb, tb, translation_weight=cfg.translation_weight,
@@ -566,7 +613,8 @@ class Trainer:
                      "critics": {n: c.state_dict() for n, c in self.critics.items()},
                      "critic_optimizer": self.critic_opt.state_dict() if self.critic_opt else None,
                      # with an EMA the checkpoint's weights are the average; the trained ones resume from here
-                     "weights": self.model.state_dict() if self.ema is not None else None}
+                     "weights": self.model.state_dict() if self.ema is not None else None,
+                     "replay": {str(s): [r, t] for s, (r, t) in self.replay.items()}}
         from mdot_live.features import FeatureConfig
 
         exported = self.ema if self.ema is not None else self.model
@@ -598,6 +646,7 @@ class Trainer:
             self.critic_opt.load_state_dict(state["critic_optimizer"])
         self.epoch, self.step = int(state["epoch"]), int(state["step"])
         self.cpu_s = float(state.get("cpu_s", 0.0))
+        self.replay = {int(s): (r, t) for s, (r, t) in (state.get("replay") or {}).items()}
         return float(state.get("wall_s", 0.0))
 
 
