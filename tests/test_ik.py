@@ -169,3 +169,34 @@ def test_hinge_axes_stay_continuous_on_latin_legs(dance_dataset):
     step = np.degrees(R.geodesic(fit.rotations[1:].astype(np.float64), fit.rotations[:-1].astype(np.float64)))
     legs = [J[f"{s}_{j}"] for s in ("left", "right") for j in ("hip", "knee", "ankle")]
     assert (step[:, legs] > 45).sum() <= 8
+
+
+def test_main_prints_the_lengths_of_a_dataset(tmp_path, capsys):
+    """``python -m training.ik DATA_DIR`` on two rest-pose sequences of a known skeleton prints
+    the bone lengths that skeleton was built from."""
+    from mdot_live.skeleton import offsets_from_lengths
+    from training.dataset import write_sequence
+
+    means = {"thigh": 0.48, "shin": 0.33, "foot": 0.17, "upper_arm": 0.3, "forearm": 0.25, "hip_width": 0.21,
+             "shoulder_width": 0.29, "trunk": 0.45, "head": 0.18}
+    lengths = ik.canonical_lengths_from_measurements(means)
+    rest = np.broadcast_to(np.eye(3), (6, 24, 3, 3)).copy()
+    pts = ik.synthesize_points(rest, np.tile([0.0, 0.95, 0.0], (6, 1)), offsets=offsets_from_lengths(lengths))
+    for name in ("DANCE_W_1", "DANCE_R_2"):
+        write_sequence(tmp_path / name, pts)
+    assert ik.main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("segment means (m): {") and "'thigh': 0.48" in out[0]
+    printed = out[1].removeprefix("CANONICAL_BONE_LENGTHS_M = np.array([").removesuffix("])")
+    assert np.allclose([float(x) for x in printed.split(", ")], lengths, atol=1e-4)
+
+
+def test_main_help_and_one_error_line(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "training.ik", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("usage: python -m training.ik [-h] data")
+    out = subprocess.run([sys.executable, "-m", "training.ik", str(tmp_path / "none")], capture_output=True, text=True)
+    assert out.returncode == 1
+    assert out.stderr.strip() == f"python -m training.ik: error: {tmp_path / 'none'}: dataset folder not found"

@@ -523,15 +523,22 @@ def synthesize_points(rotations: np.ndarray, root_translation: np.ndarray, *, of
     return p * units_per_m
 
 
-def _main() -> None:  # pragma: no cover - provenance of skeleton.CANONICAL_BONE_LENGTHS_M
-    """``python -m training.ik DATA_DIR``: print the dataset's mean segment lengths and bone lengths."""
-    import sys
+def main(argv: list[str] | None = None) -> int:
+    """``python -m training.ik DATA_DIR``: print the dataset's mean segment lengths and the bone
+    lengths they give (the provenance of :data:`mdot_live.skeleton.CANONICAL_BONE_LENGTHS_M`)."""
+    import argparse
+    from pathlib import Path
 
     from training.dataset import list_sequences, load_sequence
 
+    parser = argparse.ArgumentParser(
+        prog="python -m training.ik",
+        description="Mean segment lengths of the Tang et al. dataset and the canonical bone lengths they give.")
+    parser.add_argument("data", type=Path, help="dataset folder holding the DANCE_<S>_<n> folders")
+    args = parser.parse_args(argv)
     sums: dict[str, float] = {}
     counts: dict[str, int] = {}
-    for folder in list_sequences(sys.argv[1]):
+    for folder in list_sequences(args.data):
         seq = load_sequence(folder)
         seg = measure_segments(seq.points_cm / 100.0, detect_sides(seq.points_cm, name=seq.name))
         for k, v in seg.items():
@@ -541,7 +548,10 @@ def _main() -> None:  # pragma: no cover - provenance of skeleton.CANONICAL_BONE
     print("segment means (m):", {k: round(v, 4) for k, v in means.items()})
     lengths = canonical_lengths_from_measurements(means)
     print("CANONICAL_BONE_LENGTHS_M = np.array([" + ", ".join(f"{x:.4f}" for x in lengths) + "])")
+    return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
-    _main()
+if __name__ == "__main__":
+    from mdot_live.cli import run_tool
+
+    raise SystemExit(run_tool(main, "python -m training.ik"))
