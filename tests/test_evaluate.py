@@ -390,3 +390,41 @@ def test_run_candidates_are_the_lowest_fid_and_the_lowest_fid_above_the_floor(tm
     assert names(floor=0.88) == ["epoch_0015.pt", "epoch_0005.pt"]
     assert names(floor=0.5) == ["epoch_0015.pt"]   # the same checkpoint once
     assert names(floor=0.95) == ["epoch_0015.pt"]  # nobody that diverse: the lowest FID alone
+
+
+def test_pelvis_height_is_measured_from_the_lowest_joint():
+    from training.drift import pelvis_height_m
+
+    pos = np.zeros((2, NUM_JOINTS, 3))
+    pos[:, :, 1] = 0.5
+    pos[:, 0, 1] = [1.0, 0.8]
+    pos[0, 10, 1], pos[1, 11, 1] = 0.05, 0.10  # the lowest joint changes from frame to frame
+    np.testing.assert_allclose(pelvis_height_m(pos), [0.95, 0.70])
+
+
+def test_drift_table_sees_a_crouch_and_scores_whole_dances_as_eval_does(tiny_classifier):
+    import dataclasses
+
+    from training.drift import drift_table
+
+    reference = E.ground_truth_dances(make_sequences(2, 14.0, seed=1), "train")
+    gt = E.ground_truth_dances([s for s in make_sequences(1, 50.0, seed=5) if s.style != "tango"], "gt")
+    crouched = []
+    for d in gt:  # squash every pose towards its lowest joint, from 1.0 at the start to 0.6 at the end
+        p = d.positions.copy()
+        low = p[:, :, 1].min(1, keepdims=True)
+        p[:, :, 1] = low + (p[:, :, 1] - low) * np.linspace(1.0, 0.6, len(p))[:, None]
+        crouched.append(dataclasses.replace(d, method="crouched", positions=p))
+    cfg = E.EvalConfig(n_seeds=1, n_fid_clips=6, n_fid_trials=3, n_diversity=2, n_multimodality=2, n_trials=2,
+                       chance_phases=4)
+    table = drift_table({"gt": gt, "crouched": crouched}, reference, tiny_classifier, cfg)
+    for style, pts in table["gt"]["pelvis_height_m"].items():
+        assert set(pts) == {0, 4, 8, 16, 32, 48}  # 64 s is past the 50-s dances: left out
+        assert max(pts.values()) - min(pts.values()) < 0.05
+        sunk = table["crouched"]["pelvis_height_m"][style]
+        assert sunk[48] / pts[48] == pytest.approx(0.6, abs=0.02) and sunk[0] / pts[0] == pytest.approx(1.0, abs=0.01)
+    fid = table["crouched"]["fid"]
+    assert fid["last third"]["all"] > fid["first third"]["all"]
+    ev = E.evaluate(reference=reference, ground_truth={"gt": gt}, generators={}, test_sequences=[],
+                    classifier=tiny_classifier, cfg=cfg, log=lambda s: None)
+    assert table["gt"]["fid"]["whole"] == ev.results["gt"]["fid"]  # the same draws as mdot eval's row

@@ -227,7 +227,7 @@ class _Features:
     geometric: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def _row_rng(cfg: EvalConfig, table: str) -> np.random.Generator:
+def table_rng(cfg: EvalConfig, table: str) -> np.random.Generator:
     """The random draws of one method's row (clips, FID subsets, diversity and multimodality trials).
 
     Every row of a table starts from the same seed: a method's figures do not depend on which other
@@ -284,6 +284,22 @@ def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random
                 res[name][s] = float(np.mean(vals))
                 res[name + "_std"][s] = float(np.std(vals))
     return res
+
+
+def reference_features(reference: Sequence[Dance], classifier: StyleClassifier, cfg: EvalConfig,
+                       rng: np.random.Generator) -> _Features:
+    """Features of a pool of ``2 * cfg.n_fid_clips`` clips per style of the data (FID's reference side)."""
+    styles = [s for s in STYLES if any(d.style == s for d in reference)]
+    return _pool_features(reference, styles, 2 * cfg.n_fid_clips, rng, classifier)
+
+
+def fid_scores(dances: Sequence[Dance], ref_feats: _Features, classifier: StyleClassifier, cfg: EvalConfig,
+               rng: np.random.Generator) -> dict[str, dict[str, float]]:
+    """FID, FID_k and FID_g of ``dances`` against :func:`reference_features`: per style, and pooled
+    over the styles the dances have music of their own in (cross-style dances count per style only)."""
+    feats = _pool_features(dances, _styles_of(dances), 2 * cfg.n_fid_clips, rng, classifier)
+    own_styles = {d.style for d in dances if not d.cross_style}
+    return _fid_metrics(feats, ref_feats, cfg, rng, pooled_styles=own_styles)
 
 
 def _windows(dances: Sequence[Dance], length: int) -> dict[str, int]:
@@ -423,8 +439,7 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
     t0 = time.time()
     rng = np.random.default_rng(cfg.seed)
     styles = [s for s in STYLES if any(d.style == s for d in reference)]
-    n_pool = 2 * cfg.n_fid_clips
-    ref_feats = _pool_features(reference, styles, n_pool, rng, classifier)
+    ref_feats = reference_features(reference, classifier, cfg, rng)
     data_speed, data_accel = M.speed_accel_percentiles([d.positions for d in reference], q=(95.0,))
     data_speed, data_accel = data_speed[0], data_accel[0]
     all_dances: dict[str, list[Dance]] = dict(ground_truth)
@@ -435,18 +450,18 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
         all_dances[name] = generate_dances(gen, gen_styles, seqs, name, cfg.n_seeds)
         log(f"  generated {len(all_dances[name])} dances for {name} in {time.time() - tg:.1f} s")
     results: dict[str, dict[str, dict[str, object]]] = {}
-    ref_self = _pool_features(reference, styles, n_pool, rng, classifier)
+    ref_self = reference_features(reference, classifier, cfg, rng)
     for name, dances in [("Ground truth (train split)", list(reference)), *all_dances.items()]:
         tm = time.time()
         is_gen = name in generators
-        row_rng = _row_rng(cfg, "test")
+        row_rng = table_rng(cfg, "test")
         res: dict[str, dict[str, object]] = {}
         if name != "Ground truth (train split)":
             res.update(_beat_metrics(dances, cfg))
-        feats = ref_self if name == "Ground truth (train split)" else _pool_features(
-            dances, _styles_of(dances), n_pool, row_rng, classifier)
-        own_styles = {d.style for d in dances if not d.cross_style}
-        res.update(_fid_metrics(feats, ref_feats, cfg, row_rng, pooled_styles=own_styles))
+        if name == "Ground truth (train split)":
+            res.update(_fid_metrics(ref_self, ref_feats, cfg, row_rng, pooled_styles=styles))
+        else:
+            res.update(fid_scores(dances, ref_feats, classifier, cfg, row_rng))
         if name != "Ground truth (train split)":
             res.update(_spread_metrics(dances, classifier, cfg, row_rng, multimodal=is_gen))
         res.update(_physical_metrics(dances, data_speed, data_accel))
@@ -459,7 +474,7 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
                 continue  # controls are defined on the test songs only
             dances = generate_dances(spec[0], spec[1], new_music, name, cfg.n_seeds, all_styles=True)
             res = _beat_metrics(dances, cfg)
-            res.update(_spread_metrics(dances, classifier, cfg, _row_rng(cfg, "new music"), multimodal=True))
+            res.update(_spread_metrics(dances, classifier, cfg, table_rng(cfg, "new music"), multimodal=True))
             out.new_music[name] = {k: v for k, v in res.items() if v}
             out.new_music_dances[name] = dances
             log(f"  new music: {name} ({len(dances)} dances)")
