@@ -61,6 +61,7 @@ from mdot_live.beats import (  # noqa: E402
 from mdot_live.beats import BeatEvent  # noqa: E402
 from mdot_live.features import FeatureConfig, StreamingFeatures, load_audio, offline_beats  # noqa: E402
 from mdot_live.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
+from training.dataset import danced_span_s  # noqa: E402
 
 WINDOW_S = 0.07
 
@@ -518,8 +519,7 @@ def split_benchmark(args, config, block_frames, shipped, settings, variants, ite
           f"{'lead ' + str(args.lead) + ' F':>9s} {'on-beat':>7s} {'half':>5s} {'gaps':>4s}"
           + ("" if args.skip_madmom else f" {'madmom F':>9s} {'mm ibi':>7s}"))
     for name in split_test_songs():
-        conf = json.loads((dance / name / "config.json").read_text())
-        start_s, end_s = conf["start_position"] / 25.0, conf["end_position"] / 25.0
+        start_s, end_s = danced_span_s(dance / name)
         y = load_audio(dance / name / "audio.mp3", sr=config.sr, duration_s=end_s)
         it = items[name]
         ref = it["beats_s"][(it["beats_s"] >= start_s) & (it["beats_s"] <= end_s)]
