@@ -206,13 +206,16 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     out = tmp_path / "reports" / "tiny"
     rc = main(["eval", "--data", str(tmp_path / "no_dataset_here"), "--out", str(out), "--cache", str(tmp_path / "cache"),
                "--raw-cache", str(tmp_path / "raw"), "--split", str(split), "--classifier", str(clf),
-               "--checkpoint", str(ck), "--no-shipped", "--controls", "--seeds", "2", "--trials", "4", "--fid-trials", "3", "--fid-clips", "8",
+               "--checkpoint", str(ck), "--no-shipped", "--controls", "--calibration", "--seeds", "2", "--trials", "4", "--fid-trials", "3", "--fid-clips", "8",
                "--music", str(songs)])
     assert rc == 0
     blob = json.loads((out / "results.json").read_text())
     res = blob["results"]
+    calibration = [name for name, _, _ in E.CALIBRATIONS]
     assert set(res) == {"Ground truth (train split)", "Ground truth (raw)", "Ground truth (re-timed)", "no_gw (tiny)",
-                        "control: no_gw (tiny), other song's music", "control: no_gw (tiny), untrained"}
+                        "control: no_gw (tiny), other song's music", "control: no_gw (tiny), untrained", *calibration}
+    for name in calibration:
+        assert blob["paper_rows"][name] == "" and "fid" in res[name] and "fid_k" in res[name]
     assert blob["paper_rows"]["no_gw (tiny)"] == "Ablation: Remove GW"
     gen = res["no_gw (tiny)"]
     for metric in ("beat_matching", "beat_matching_chance", "fid", "fid_k", "fid_g", "diversity", "multimodality", "pfc"):
@@ -227,6 +230,25 @@ def test_mdot_eval_command_end_to_end(tmp_path, tiny_classifier):
     assert "control: no_gw (tiny), other song's music" not in blob["new_music"]
     assert blob["info"]["new_music"] == ["song0", "song1"]
     assert "New music" in md
+
+
+def test_calibration_dances_slow_down_and_stiffen_the_ground_truth():
+    gt = E.ground_truth_dances(make_sequences(1, 14.0, seed=3)[:2], "gt")
+    slow = E.calibration_dances(gt, "speed", 0.5, "slow")
+    stiff = E.calibration_dances(gt, "amplitude", 0.5, "stiff")
+    for d, s, t in zip(gt, slow, stiff):
+        assert s.method == "slow" and s.style == d.style and s.num_frames == 2 * (d.num_frames - 1)
+        speed = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=-1).mean()  # noqa: E731
+        assert speed(s.positions) / speed(d.positions) == pytest.approx(0.5, rel=0.02)
+        np.testing.assert_allclose(s.beats_s, 2 * d.beats_s)
+        dev = lambda p: (p - p[:, :1]) - (p - p[:, :1]).mean(0)  # noqa: E731
+        np.testing.assert_allclose(dev(t.positions), 0.5 * dev(d.positions), atol=1e-9)
+        np.testing.assert_allclose(t.positions[:, 0], d.positions[:, 0])  # the root's path is kept
+        np.testing.assert_array_equal(t.beats_s, d.beats_s)
+    with pytest.raises(ValueError, match="unknown calibration"):
+        E.calibration_dances(gt, "colour", 0.5, "x")
+    with pytest.raises(ValueError, match="out of range"):
+        E.calibration_dances(gt, "speed", 0.0, "x")
 
 
 def test_beat_annotation_reader(tmp_path):

@@ -119,6 +119,42 @@ def ground_truth_dances(sequences: Iterable[EvalSequence], method: str) -> list[
             for s in sequences if s.motion is not None and s.style is not None]
 
 
+CALIBRATIONS: tuple[tuple[str, str, float], ...] = (
+    ("calibration: ground truth at 0.5x speed", "speed", 0.5),
+    ("calibration: ground truth, limb motion x0.5", "amplitude", 0.5),
+)
+"""Rows of ``mdot eval --calibration``: (name, kind, factor) of :func:`calibration_dances`."""
+
+
+def calibration_dances(dances: Sequence[Dance], kind: str, factor: float, method: str) -> list[Dance]:
+    """The ground truth changed in one known way, to show what each metric sees of it.
+
+    ``speed``: each dance played at ``factor`` times its speed (joint positions interpolated
+    linearly; its music beats stretched with it, so the beat metrics stay on its clock).
+    ``amplitude``: each joint's motion relative to the pelvis scaled by ``factor`` about the dance's
+    own mean pose (the root's path unchanged): a dance that moves its limbs less.
+    """
+    if kind not in ("speed", "amplitude"):
+        raise ValueError(f"unknown calibration {kind!r}; expected 'speed' or 'amplitude'")
+    if not (factor > 0 if kind == "speed" else factor >= 0):
+        raise ValueError(f"{kind} calibration factor out of range: {factor}")
+    out = []
+    for d in dances:
+        p = d.positions
+        if kind == "speed":
+            t = np.arange(0.0, d.num_frames - 1, factor)
+            i = np.floor(t).astype(int)
+            w = (t - i)[:, None, None]
+            pos = (1.0 - w) * p[i] + w * p[np.minimum(i + 1, d.num_frames - 1)]
+            beats = None if d.beats_s is None else np.asarray(d.beats_s) / factor
+        else:
+            rel = p - p[:, :1]
+            mean = rel.mean(0, keepdims=True)
+            pos, beats = p[:, :1] + mean + factor * (rel - mean), d.beats_s
+        out.append(Dance(method, d.sequence, d.style, d.seed, pos, beats, d.cross_style, d.offset_s))
+    return out
+
+
 def generate_dances(generate: Callable[..., Motion], styles: Sequence[str], sequences: Sequence[EvalSequence],
                     method: str, n_seeds: int, *, all_styles: bool = False) -> list[Dance]:
     """``n_seeds`` dances per sequence from ``generate(music, durations, style, seed) -> Motion``.
@@ -899,6 +935,9 @@ PROTOCOL_NOTES = f"""## Protocol
 - Diversity: 20 clips of the same length from different music (different songs or non-overlapping
   windows); multimodality: 5 dances (seeds) for the same music window; mean pairwise feature distance,
   20 trials. The paper's numbers come from AGCN features, so only orderings compare.
+- Calibration rows (`--calibration`): the re-timed ground truth played at half speed, and with its
+  limb motion about its mean pose halved. They show what each metric sees of a dance that is too slow
+  or too stiff (e.g. the classifier FID hardly sees speed; FID_k does).
 - A style with no test song is generated on every test song (its per-style entries use those dances;
   "all" columns, the pooled FIDs included, use only dances in the song's own style).
 """

@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--controls", action="store_true",
                    help="add two control rows for the first generator: the same weights dancing to another "
                         "song's music features (same beats), and the same network untrained (random weights)")
+    p.add_argument("--calibration", action="store_true",
+                   help="add rows of the ground truth changed in known ways (played at half speed; limb motion "
+                        "halved) to show what each metric sees")
     p.add_argument("--seeds", type=int, default=5, help="dances per test song and generator (default 5)")
     p.add_argument("--trials", type=int, default=20, help="diversity / multimodality trials (default 20)")
     p.add_argument("--fid-trials", type=int, default=10, help="FID clip draws (default 10)")
@@ -121,6 +124,9 @@ def run(args: argparse.Namespace) -> int:
         raw = [E.eval_sequence(s) for s in E.raw_test_sequences(args.data, [s.name for s in test_music], raw_cache,
                                                                  beat_interval_hints_s=hints)]
         ground_truth = {"Ground truth (raw)": E.ground_truth_dances(raw, "Ground truth (raw)"), **ground_truth}
+    if args.calibration:
+        for name, kind, factor in E.CALIBRATIONS:
+            ground_truth[name] = E.calibration_dances(gt_retimed, kind, factor, name)
     if args.controls and specs:
         first_name, (first_path) = next(iter(generators)), specs[0][1]
         g = Generator.load(first_path)
@@ -129,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         u = _untrained(Generator.load(first_path))
         generators[f"control: {first_name}, untrained"] = (u.generate, list(u.styles))
     for name in ground_truth:
-        paper_rows[name] = "Ground Truth"
+        paper_rows[name] = "" if name.startswith("calibration") else "Ground Truth"
     new_music = []
     if args.music is not None:
         songs = sorted(p for p in Path(args.music).iterdir() if p.suffix.lower() in AUDIO_SUFFIXES)
