@@ -194,7 +194,8 @@ def test_config_errors(tmp_path):
 @pytest.mark.parametrize("name,epochs,batch", [("mdot", 150, 128), ("no_gw", 150, 128), ("lstm_l2", 150, 128),
                                                ("wgan", 150, 128), ("mdot_v2", 50, 128), ("no_gw_v2", 50, 128),
                                                ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192),
-                                               ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128)])
+                                               ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128),
+                                               ("no_gw_v8_replay", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.paths import CONFIG_DIR
 
