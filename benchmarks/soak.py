@@ -129,6 +129,10 @@ def main() -> None:
                         "(stall_probe.py), each stall against the music's tempo changes and the beats")
     p.add_argument("--tempo-change-s", type=float, default=120.0,
                    help="the music changes tempo every this many seconds (default 120)")
+    p.add_argument("--queue-lead-s", type=float, default=None,
+                   help="how far ahead the live process queues each pose (default: PerformanceConfig's)")
+    p.add_argument("--lead-s", type=float, default=None,
+                   help="how long before a beat the tracker announces it (default: PerformanceConfig's)")
     args = p.parse_args()
 
     from latency import load_generator, null_process
@@ -151,16 +155,19 @@ def main() -> None:
     # Stream time of the first beat at each new tempo.
     beat_s = music.beat_times_s
     changes_s = [float(beat_s[np.searchsorted(beat_s, t - 1e-9)]) for t, _ in tempi[1:] if t < beat_s[-1]]
+    leads = {k: v for k, v in (("queue_lead_s", args.queue_lead_s), ("lead_s", args.lead_s)) if v is not None}
+    config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority,
+                               **leads)
     print(f"generator: {label}; {args.duration_s:.0f} s of music in real time (tempo changes at "
           f"{', '.join(f'{c:.1f}' for c in changes_s) or 'none'} s); control {args.rate:g} Hz, "
           f"priority {args.realtime_priority or 'normal'}; simulator {'on' if args.sim else 'off'}; "
+          f"queue lead {config.queue_lead_s * 1e3:.0f} ms, announcement lead {config.lead_s * 1e3:.0f} ms; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
 
     out = Path(tempfile.mkdtemp(prefix="mdot-soak-"))
     sinks = [Recorder(out / "soak.npz", rate_hz=args.rate)]
     if args.sim:
         sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
-    config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
     tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
     perf = Performance(ArraySource(music.y, sr=fc.sr, play=False, name="soak music"), gen, sinks,
                        config=config, tracker=tracker)
@@ -230,6 +237,13 @@ def main() -> None:
           f"period or more after they were due; wake-ups a period or more late: {stalls.size}"
           + (f" (ms: {', '.join(f'{v:.1f}' for v in sorted(stalls)[-12:])})" if stalls.size else "")
           + f"; longest {max(report.stall_max_ms, stalls.max(initial=0.0)):.1f} ms")
+    # Against any queue lead: a wake-up later than the lead is a pose queued after its due time
+    # (handed over late, 'tardy'), later than the lead plus a period a dry tick.
+    wall = time.time() - time.perf_counter()
+    big = [(v, time.strftime("%H:%M:%S", time.gmtime(wall + a))) for v, a in zip(stalls, st.stall_at_s) if v >= 40.0]
+    print("live process wake-ups 40 ms or more late (UTC): "
+          + (", ".join(f"{v:.1f} ms at {utc}" for v, utc in big) or "none")
+          + "; over 40 / 60 / 80 / 100 ms: " + " / ".join(str(int((stalls > x).sum())) for x in (40, 60, 80, 100)))
     if probe is not None:
         at = np.asarray(st.stall_at_s) - probe.t0
         long = [(a, v) for a, v in zip(at, stalls) if v > perf.control.lead_s * 1e3]

@@ -32,7 +32,7 @@ from mdot_live.errors import ConfigError
 from mdot_live.scheduler import Scheduler, ScheduledPose
 
 __all__ = ["ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "clock_priority",
-           "realtime_refusal"]
+           "realtime_refusal", "wake_delay_s"]
 
 MAX_RATE_HZ = 200.0
 DEFAULT_REALTIME_PRIORITY = 50
@@ -46,6 +46,14 @@ def clock_priority(priority: int | None) -> int | None:
     priority never pre-empt each other; a clock waited 71 ms once, both CPUs running threads of the
     live process at its own priority). None: ordinary priority."""
     return None if priority is None else min(int(priority) + 1, 99)
+
+
+def wake_delay_s(now_s: float, due_s: float, lead_s: float, started_s: float) -> float:
+    """How late the control thread woke for a tick due at ``due_s``: after ``due_s - lead_s``, when
+    it was to compute the pose, or after its own start (``started_s``) for the first ticks, whose
+    time to compute came before the thread existed (with an 80 ms lead the first one or two; they
+    are not stalls). All on ``time.perf_counter``, seconds."""
+    return now_s - max(due_s - lead_s, started_s)
 
 
 def realtime_refusal(priority: int) -> str | None:
@@ -127,6 +135,7 @@ class ControlLoop:
             raise ValueError(f"control lead must be in [0, 0.5] s, got {lead_s}")
         self.lead_s = float(lead_s)
         self.stats = ControlStats()
+        self.end_s: float | None = None  # real time: no tick after this stream time (the music's end)
         self.next_tick = 0
         self.last_pose: ScheduledPose | None = None
         self._markers: deque = deque()  # (beat id, content phase) in increasing phase
@@ -182,6 +191,7 @@ class ControlLoop:
         self.next_tick = max(self.next_tick, int(np.ceil(elapsed * self.rate_hz)))
         for sink in self.clocked_sinks:
             sink.start_clock(self.start_wall_s, self.period_s, clock_priority(self.realtime_priority))
+        self._started_s = time.perf_counter()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="mdot-control", daemon=True)
         self._thread.start()
@@ -198,14 +208,18 @@ class ControlLoop:
             lead = self.lead_s
             while not self._stop.is_set():
                 t_stream = self.next_tick * self.period_s
+                if self.end_s is not None and t_stream > self.end_s + 1e-9:
+                    self._stop.wait()  # the music is over: nothing to compute ahead (the lead) past it
+                    break
                 due = self.start_wall_s + t_stream
                 left = due - lead - time.perf_counter()
                 if left > 0:
                     if self._stop.wait(left):
                         break
                 now = time.perf_counter()
-                if now - (due - lead) >= self.period_s:
-                    self.stats.stalls_s.append(now - (due - lead))
+                delay = wake_delay_s(now, due, lead, self._started_s)
+                if delay >= self.period_s:
+                    self.stats.stalls_s.append(delay)
                     self.stats.stall_at_s.append(now)
                 if now - due >= self.period_s:  # missed at least one due time: skip, don't bunch
                     missed = int((now - due) // self.period_s)
@@ -213,7 +227,7 @@ class ControlLoop:
                     self.next_tick += missed
                     t_stream = self.next_tick * self.period_s
                     due = self.start_wall_s + t_stream
-                self.stats.jitter_s.append(max(now - (due - lead), 0.0))
+                self.stats.jitter_s.append(max(wake_delay_s(now, due, lead, self._started_s), 0.0))
                 # A queued pose leaves at its due time; one sent now leaves now.
                 self.tick(t_stream, emitted_s=t_stream if lead > 0 else now - self.start_wall_s)
                 self.next_tick += 1

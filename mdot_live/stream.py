@@ -59,7 +59,10 @@ class PerformanceConfig:
     beat_lock : bool
         Land each beat's kinematic accent on the beat (:class:`~mdot_live.scheduler.Scheduler`).
     lead_s : float
-        How long before a predicted beat the tracker announces it (rounded to feature frames).
+        How long before a predicted beat the tracker announces it (rounded to feature frames). The
+        scheduler gets the beat ``lead_s - queue_lead_s`` (80 ms) before playback reaches it, as
+        ``mdot generate`` does (:func:`mdot_live.generator.dance_to_beats`); beat lock needs that
+        slack to aim at accents on or just after the beat.
     history_s : float
         Feature frames kept for the beat slices.
     realtime_priority : int or None
@@ -68,17 +71,26 @@ class PerformanceConfig:
     queue_lead_s : float
         How far ahead of the audio heard the control loop computes poses (real time: before they
         are due; a clocked sink sends each at its time, so a stall of the live process shorter
-        than this costs no tick). The same in fast mode, so both dance alike.
+        than this costs no tick, one up to a period longer a pose handed over late). The same in
+        fast mode, so both dance alike. Its cost: what the audio tells (an early or late beat, a
+        tempo change, beats resuming) reaches the poses this long after it is heard (the fade to
+        idle when beats stop is timed on the stream clock: unchanged). 80 ms since the sixth
+        round (40 before: the live process's 42-89 ms stalls cost ticks; docs/live.md).
     """
 
     style: str = "auto"
     seed: int = 0
     control_rate_hz: float = 50.0
     beat_lock: bool = True
-    lead_s: float = 0.12
+    lead_s: float = 0.16
     history_s: float = 8.0
     realtime_priority: int | None = None
-    queue_lead_s: float = 0.04
+    queue_lead_s: float = 0.08
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.queue_lead_s < self.lead_s:
+            raise ConfigError(f"queue_lead_s {self.queue_lead_s:g} s must be at least 0 and below the announcement "
+                              f"lead_s {self.lead_s:g} s (a beat's poses are queued after it is announced)")
 
 
 @dataclass
@@ -364,6 +376,7 @@ class Performance:
                         if self.control.error is not None:
                             raise self.control.error
                         if self.control.stats.ticks == 0:
+                            self.control.end_s = self.source.duration_s  # None: a microphone
                             self.control.start(self.source.start_wall_s)
                     samples += len(block)
                     end_s = samples / self.source.sr

@@ -340,3 +340,33 @@ def test_the_clock_stops_waiting_for_a_pose_when_the_parent_closes():
     sent, state, misses = run_fake_clock({k: 0.0 for k in range(3)}, period=period, close_at=3 * period + 0.005)
     assert [k for k, _ in sent] == [0, 1, 2] and state[SENT] == 3
     assert state[DRY] == 0 and misses == []  # closing is not an underrun
+
+
+def queued_by_a_stalling_live_process(lead_s, period, n, stall_at_s, stall_s):
+    """When each of ticks 0..n-1 is queued by a control thread that computes tick ``k`` at
+    ``k * period - lead_s`` but does nothing for ``stall_s`` from ``stall_at_s`` (then queues, at
+    once, every tick whose time has come)."""
+    resume = stall_at_s + stall_s
+    return {k: (resume if stall_at_s <= k * period - lead_s < resume else max(k * period - lead_s, 0.0))
+            for k in range(n)}
+
+
+@pytest.mark.parametrize("lead_s, stall_s, tardy, dry", [
+    (0.04, 0.0574, True, False),   # the fifth round's 120-s stalls (42-57 ms) with the old 40 ms lead
+    (0.04, 0.0611, True, True),    # a 61 ms stall (sixth round's soak): a tick lost
+    (None, 0.0574, False, False),  # the default lead hides both
+    (None, 0.0611, False, False),
+    (None, 0.0900, True, False),   # past the default lead, within its period of grace: late, not lost
+])
+def test_the_queue_lead_decides_which_live_process_stalls_a_servo_sees(lead_s, stall_s, tardy, dry):
+    from mdot_live.clock_process import DRY, LATE, SENT, TARDY
+    from mdot_live.stream import PerformanceConfig
+
+    period, n = 0.02, 20
+    lead = PerformanceConfig().queue_lead_s if lead_s is None else lead_s
+    # The worst moment: the stall begins as tick 6 is to be computed, so tick 6 waits the whole stall.
+    queue_at = queued_by_a_stalling_live_process(lead, period, n, stall_at_s=6 * period - lead, stall_s=stall_s)
+    sent, state, misses = run_fake_clock(queue_at, period=period, close_at=(n - 0.5) * period)
+    assert state[LATE] == 0 and (state[TARDY] > 0) == tardy and (state[DRY] > 0) == dry
+    assert state[SENT] + state[DRY] == n and [k for k, _ in sent] == sorted(k for k, _ in sent)
+    assert all(t <= k * period + 1e-9 for k, t in sent) == (not tardy)  # every pose at its deadline

@@ -246,6 +246,7 @@ def test_paced_run_uses_the_control_thread_and_keeps_the_clock():
     times = np.array([p[0] for p in sink.poses])
     np.testing.assert_allclose(times * RATE_HZ, np.round(times * RATE_HZ), atol=1e-6)
     assert times[-1] >= 2.0 - 3.0 / RATE_HZ
+    assert times[-1] <= len(m.y) / SR + 1e-9  # computed ahead (the queue lead), but not past the music
     assert np.isfinite(report.jitter_p99_ms)
 
 
@@ -263,6 +264,41 @@ def test_unknown_style_is_refused():
     with pytest.raises(ConfigError, match="salsa"):
         Performance(ArraySource(np.zeros(SR, np.float32), sr=SR, fast=True), FakeGenerator(), [],
                     tracker=tracker(), config=PerformanceConfig(style="salsa"))
+
+
+def test_each_beat_reaches_the_scheduler_ahead_of_playback_and_moves_the_poses_a_queue_lead_after_it_is_heard():
+    """The cost of the queue lead: playback stands ``queue_lead_s`` ahead of the audio heard, so a
+    beat announced ``lead_s`` before its time reaches the scheduler ``lead_s - queue_lead_s`` before
+    playback does (less the tracker's rounding to a feature frame), and the first pose that can
+    follow it is the one ``queue_lead_s`` after the block it was heard in."""
+    config = PerformanceConfig(style="cha-cha")
+    gen = FakeGenerator()
+    fc = gen.feature_config
+    trk = OnlineBeatTracker(fc, activation="onset", lead_frames=round(config.lead_s * fc.fps))
+    perf = Performance(ArraySource(music(duration_s=8.0).y, sr=SR, fast=True), gen, [], tracker=trk, config=config)
+    pushed, push = [], perf.scheduler.push
+
+    def spy(**kw):
+        pushed.append((kw["beat_time_s"], kw["now_s"], perf.scheduler._t_prev))  # _t_prev: the last pose made
+        return push(**kw)
+
+    perf.scheduler.push = spy
+    report = perf.run()
+    assert len(pushed) == len(report.beats) >= 10
+    slack = config.lead_s - config.queue_lead_s
+    for (beat_s, now_s, last_pose_s), b in zip(pushed, report.beats):
+        assert now_s == pytest.approx(b.block_end_s + config.queue_lead_s, abs=1e-9)
+        assert slack - 1.0 / fc.fps < beat_s - now_s <= slack + 1e-9
+        assert last_pose_s + 1.0 / RATE_HZ - b.block_end_s == pytest.approx(config.queue_lead_s, abs=1e-9)
+
+
+def test_poses_cannot_be_queued_further_ahead_than_the_beats_are_announced():
+    from mdot_live.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="queue_lead_s 0.12 s.*lead_s 0.12 s"):
+        PerformanceConfig(queue_lead_s=0.12, lead_s=0.12)
+    with pytest.raises(ConfigError, match="queue_lead_s -0.01 s"):
+        PerformanceConfig(queue_lead_s=-0.01)
 
 
 def test_auto_style_comes_from_the_tracker():
@@ -285,6 +321,16 @@ def test_control_loop_emits_every_tick_up_to_a_time_and_marks_beats():
         ControlLoop(sched, [], rate_hz=400.0)
     with pytest.raises(ValueError, match="1..99"):
         ControlLoop(sched, [], realtime_priority=0)
+
+
+def test_the_first_ticks_are_timed_from_the_control_threads_start():
+    from mdot_live.control_loop import wake_delay_s
+
+    # Due 10 ms after the thread started, 80 ms lead: its time to compute came before the thread did.
+    assert wake_delay_s(now_s=1.001, due_s=1.010, lead_s=0.08, started_s=1.0) == pytest.approx(0.001)
+    # Later ticks: from their time to compute, the lead before they are due.
+    assert wake_delay_s(now_s=2.0, due_s=2.05, lead_s=0.08, started_s=1.0) == pytest.approx(0.03)
+    assert wake_delay_s(now_s=1.95, due_s=2.05, lead_s=0.08, started_s=1.0) == pytest.approx(-0.02)
 
 
 def test_feature_history_keeps_the_latest_frames_with_their_index(rng):
