@@ -244,6 +244,12 @@ def main() -> None:
     print("live process wake-ups 40 ms or more late (UTC): "
           + (", ".join(f"{v:.1f} ms at {utc}" for v, utc in big) or "none")
           + "; over 40 / 60 / 80 / 100 ms: " + " / ".join(str(int((stalls > x).sum())) for x in (40, 60, 80, 100)))
+    behind = np.asarray(st.behind_s) * 1e3
+    late = [(v, time.strftime("%H:%M:%S", time.gmtime(wall + a))) for v, a in zip(behind, st.behind_at_s) if v >= 40.0]
+    print(f"live process: poses queued a period or more after their time to compute (wake-up and computing): "
+          f"{behind.size}; 40 ms or more (UTC): " + (", ".join(f"{v:.1f} ms at {utc}" for v, utc in late) or "none")
+          + "; over 40 / 60 / 80 / 100 ms: " + " / ".join(str(int((behind > x).sum())) for x in (40, 60, 80, 100))
+          + " (a lead of L ms: over L handed over late, over L + a period lost)")
     if probe is not None:
         at = np.asarray(st.stall_at_s) - probe.t0
         long = [(a, v) for a, v in zip(at, stalls) if v > perf.control.lead_s * 1e3]

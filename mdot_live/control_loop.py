@@ -79,7 +79,10 @@ def realtime_refusal(priority: int) -> str | None:
 class ControlStats:
     """Counters of the control loop; ``jitter_s`` holds the most recent ``capacity`` wake-up delays,
     ``stalls_s`` those of a period or more (hidden from a clocked sink while under the lead) and
-    ``stall_at_s`` when each of them woke (``time.perf_counter``)."""
+    ``stall_at_s`` when each of them woke (``time.perf_counter``); ``behind_s`` how long after its
+    time to compute (the lead before it was due) each pose that was a period or more behind was
+    queued, wake-up and computing together (a clocked sink hands it over late beyond the lead, loses
+    it beyond the lead plus a period), and ``behind_at_s`` when."""
 
     ticks: int = 0
     underruns: int = 0
@@ -87,11 +90,15 @@ class ControlStats:
     jitter_s: deque = field(default_factory=deque)
     stalls_s: deque = field(default_factory=deque)
     stall_at_s: deque = field(default_factory=deque)
+    behind_s: deque = field(default_factory=deque)
+    behind_at_s: deque = field(default_factory=deque)
 
     def __post_init__(self) -> None:
         self.jitter_s = deque(maxlen=self.capacity)
         self.stalls_s = deque(maxlen=self.capacity)
         self.stall_at_s = deque(maxlen=self.capacity)
+        self.behind_s = deque(maxlen=self.capacity)
+        self.behind_at_s = deque(maxlen=self.capacity)
 
     def jitter_percentile_ms(self, q: float) -> float:
         """``q``-th percentile of the recorded wake-up delays, in milliseconds (nan when none)."""
@@ -230,6 +237,11 @@ class ControlLoop:
                 self.stats.jitter_s.append(max(wake_delay_s(now, due, lead, self._started_s), 0.0))
                 # A queued pose leaves at its due time; one sent now leaves now.
                 self.tick(t_stream, emitted_s=t_stream if lead > 0 else now - self.start_wall_s)
+                done = time.perf_counter()
+                behind = wake_delay_s(done, due, lead, self._started_s)
+                if behind >= self.period_s:
+                    self.stats.behind_s.append(behind)
+                    self.stats.behind_at_s.append(done)
                 self.next_tick += 1
         except BaseException as exc:  # a failing sink stops the loop; the stream re-raises it
             self.error = exc

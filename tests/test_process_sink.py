@@ -199,6 +199,7 @@ def test_a_live_process_stall_shorter_than_the_lead_costs_no_tick(tmp_path):
         time.sleep(1.0)
         loop.stop()
     assert loop.error is None and max(loop.stats.stalls_s) >= 0.05 and loop.stats.underruns == 0
+    assert max(loop.stats.behind_s) >= 0.12  # the stalled pose was queued the whole stall late
     assert sink.dry_ticks == 0 and sink.sent >= 15
     sends = [r for r in read_log(log) if r["event"] == "send"]
     assert all(r["wall_s"] >= loop.start_wall_s + r["time_s"] - 1e-6 for r in sends)
