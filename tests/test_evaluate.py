@@ -338,8 +338,11 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
     table = sel["table"]
     assert set(table) == {"ground truth", "epoch_0005.pt", "epoch_0010.pt"}
     assert sel["validation_sequences"] == ["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"]
-    assert sel["chosen"] == min(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["fid"])
-    assert table["epoch_0005.pt"]["fid"] != table["epoch_0010.pt"]["fid"]
+    assert sel["chosen"] == min(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["fid_style_mean"])
+    assert table["epoch_0005.pt"]["fid_style_mean"] != table["epoch_0010.pt"]["fid_style_mean"]
+    for row in table.values():  # the style-wise FID is the mean of the validation songs' styles' FIDs
+        assert row["fid_style_mean"] == pytest.approx(np.mean([row[f"fid_{s}"] for s in ("waltz", "cha-cha", "rumba")]))
+    assert sel["criterion"] == "fid_style_mean" and sel["rule"] == S.RULE
     assert "diversity" in table["ground truth"] and json.loads((run / "selection.json").read_text())["chosen"] == sel["chosen"]
     assert load_checkpoint(out).training_state is None
     # the same scores again, without scoring: with a floor nobody meets, the note says so and the pick stays
@@ -359,7 +362,7 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
         S.select_run(run, cache=None, split=split, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], reuse_scores=True)
     (run / "epoch_0015.pt").unlink()
     # a scored run folder stands for its candidates: the lowest FID, and the lowest FID with the floor
-    lowest = min(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["fid"])
+    lowest = min(["epoch_0005.pt", "epoch_0010.pt"], key=lambda k: table[k]["fid_style_mean"])
     assert [p.name for p in S.run_candidates(run, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], floor=0.0)] == [lowest]
     assert [p.name for p in S.run_candidates(run, validation=["DANCE_W_1", "DANCE_C_1", "DANCE_R_1"], floor=1e6)] == [lowest]
     # the final round among near-tied runs: the named files, the larger round, the lowest FID
@@ -375,7 +378,12 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
                            out=tmp_path / "final.json")
     final = json.loads((tmp_path / "final.json").read_text())
     assert final["round"] == S.FINAL_ROUND and final["chosen"] == str(chosen)
-    assert str(chosen) == min(map(str, files), key=lambda k: final["table"][k]["fid"])
+    assert str(chosen) == min(map(str, files), key=lambda k: final["table"][k]["fid_style_mean"])
+    pooled = S.final_round(files, cache=tmp_path / "cache", split=split, classifier=clf, validation=val,
+                           out=tmp_path / "final_pooled.json", criterion="fid")  # the rule of rounds 1-8
+    by_pooled = json.loads((tmp_path / "final_pooled.json").read_text())
+    assert by_pooled["criterion"] == "fid" and by_pooled["table"] == final["table"]
+    assert str(pooled) == min(map(str, files), key=lambda k: final["table"][k]["fid"])
     S.final_round([files[0], run], cache=tmp_path / "cache", split=split, classifier=clf, validation=val,
                   out=tmp_path / "final2.json")
     final2 = json.loads((tmp_path / "final2.json").read_text())
@@ -383,13 +391,21 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
 
 
 def test_final_round_rule_with_a_diversity_floor():
-    from training.selection import RULE, _lowest_fid
+    from mdot_live.errors import CheckpointError
+    from training.selection import RULE, RULES, _lowest_fid
 
-    table = {"ground truth": {"fid": 0.3, "diversity": 10.0},
-             "a.pt": {"fid": 20.0, "diversity": 7.0},    # lowest FID, not diverse enough
-             "b.pt": {"fid": 30.0, "diversity": 9.5},
-             "c.pt": {"fid": 25.0, "diversity": 9.0}}    # exactly at the floor: competes
+    table = {"ground truth": {"fid_style_mean": 0.3, "fid": 0.2, "diversity": 10.0},
+             "a.pt": {"fid_style_mean": 20.0, "fid": 30.0, "diversity": 7.0},  # lowest style-wise FID, not diverse enough
+             "b.pt": {"fid_style_mean": 30.0, "fid": 10.0, "diversity": 9.5},  # lowest pooled FID
+             "c.pt": {"fid_style_mean": 25.0, "fid": 12.0, "diversity": 9.0}}  # exactly at the floor: competes
     assert _lowest_fid(table) == ("a.pt", RULE)
+    assert _lowest_fid(table, criterion="fid") == ("b.pt", RULES["fid"])
+    del table["b.pt"]["fid_style_mean"]  # scored before the column existed: an error, not a silent infinity
+    with pytest.raises(CheckpointError, match="no fid_style_mean score for b.pt"):
+        _lowest_fid(table)
+    with pytest.raises(CheckpointError, match="unknown selection criterion"):
+        _lowest_fid(table, criterion="speed")
+    table["b.pt"]["fid_style_mean"] = 30.0
     best, rule = _lowest_fid(table, min_diversity=0.9)
     assert best == "c.pt" and "90%" in rule and "9.00" in rule
     best, rule = _lowest_fid(table, min_diversity=0.99)  # nobody qualifies: all compete, and the rule says so
@@ -399,10 +415,10 @@ def test_final_round_rule_with_a_diversity_floor():
 def test_run_candidates_are_the_lowest_fid_and_the_lowest_fid_above_the_floor(tmp_path):
     from training import selection as S
 
-    table = {"ground truth": {"fid": 0.3, "diversity": 10.0},
-             "epoch_0005.pt": {"fid": 40.0, "diversity": 9.0},   # diverse enough, worst FID
-             "epoch_0010.pt": {"fid": 30.0, "diversity": 8.6},   # diverse enough (85 % is 8.5)
-             "epoch_0015.pt": {"fid": 20.0, "diversity": 7.0}}   # lowest FID, not diverse
+    table = {"ground truth": {"fid_style_mean": 0.3, "diversity": 10.0},
+             "epoch_0005.pt": {"fid_style_mean": 40.0, "diversity": 9.0},   # diverse enough, worst FID
+             "epoch_0010.pt": {"fid_style_mean": 30.0, "diversity": 8.6},   # diverse enough (85 % is 8.5)
+             "epoch_0015.pt": {"fid_style_mean": 20.0, "diversity": 7.0}}   # lowest FID, not diverse
     for name in table:
         if name != "ground truth":
             (tmp_path / name).write_bytes(b"")

@@ -3,7 +3,10 @@
 Every ``epoch_NNNN.pt`` of each run dances a fixed set of *training-split* songs (the test split
 plays no part), scored with the evaluation's own metrics (:func:`training.evaluate.evaluate`: FID
 against the training data, beat matching minus chance, diversity, speed and acceleration against
-the data). The rule, fixed before any run was scored: **the lowest validation FID**. The chosen
+the data). The rule: **the lowest style-wise validation FID**, the mean of the per-style FIDs
+(``fid_style_mean``; since the eighth round: the pooled FID, the rule before, compares mixtures of
+the styles and rewards a generator that blends them, docs/training.md; ``--criterion fid`` scores
+as before). The chosen
 checkpoint is written as ``RUN_DIR/selected.pt`` (an export, no optimiser) with the criterion and
 the table in ``metadata["selection"]``, and the table as ``RUN_DIR/selection.json``.
 
@@ -12,7 +15,7 @@ their best epoch by a criterion none of them was tuned on.
 
 Runs of one method that end in a near-tie go to a final round: ``python -m training.selection
 --final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
-dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest FID (a scored run
+dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest by the same criterion (a scored run
 folder sends its lowest-FID checkpoint and its lowest-FID one with 85 % of the ground truth's diversity);
 ``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the ground truth's validation
 diversity compete (the evaluation issue's target, as a constraint), in a run's selection as in the
@@ -33,7 +36,14 @@ import numpy as np
 VALIDATION_SEQUENCES = ("DANCE_W_3", "DANCE_W_10", "DANCE_W_20", "DANCE_R_2", "DANCE_R_4", "DANCE_C_2", "DANCE_T_5")
 """Training-split songs the selection dances (every style; the same list chose the first shipped model)."""
 
-RULE = "lowest FID on the validation songs (training split), against the training data"
+RULES = {
+    "fid_style_mean": "lowest style-wise FID (mean of the per-style FIDs) on the validation songs (training split), "
+                      "against the training data",
+    "fid": "lowest FID on the validation songs (training split), against the training data",
+}
+"""The selection criteria (a column of :func:`score_checkpoints`'s table) and how a rule names them."""
+CRITERION = "fid_style_mean"
+RULE = RULES[CRITERION]
 ROUND = {"seeds": 2, "fid_trials": 3, "trials": 5}
 """Dances per song and generator, FID draws and diversity trials of a run's selection."""
 FINAL_ROUND = {"seeds": 5, "fid_trials": 10, "trials": 10}
@@ -50,20 +60,40 @@ NONE_DIVERSE = ": none is, so among all"
 """How a rule's note ends when no checkpoint met the diversity floor (all then compete)."""
 
 
-def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None) -> tuple[str, str]:
-    """The checkpoint of a :func:`score_checkpoints` table with the lowest validation FID (the rule).
+def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None,
+                criterion: str = CRITERION) -> tuple[str, str]:
+    """The checkpoint of a :func:`score_checkpoints` table with the lowest ``criterion`` (the rule).
 
     With ``min_diversity`` (a fraction of the ground truth's diversity on the same songs), only
     checkpoints at least that diverse compete; when none is, all do, and the returned note says so.
     Returns ``(path, note)``.
     """
-    runs, rule = [p for p in table if p != "ground truth"], RULE
+    from mdot_live.errors import CheckpointError
+
+    if criterion not in RULES:
+        raise CheckpointError(f"unknown selection criterion {criterion!r}; expected one of {', '.join(RULES)}")
+    runs, rule = [p for p in table if p != "ground truth"], RULES[criterion]
+    lacking = [p for p in runs if criterion not in table[p]]
+    if lacking:
+        raise CheckpointError(f"no {criterion} score for {', '.join(map(str, lacking))} (scored before it existed?); "
+                              "score again")
     if min_diversity is not None:
         floor = min_diversity * table["ground truth"]["diversity"]
         diverse = [p for p in runs if table[p].get("diversity", -np.inf) >= floor]
-        rule = f"{RULE}, among those with diversity >= {min_diversity:.0%} of the ground truth's ({floor:.2f})"
+        rule = f"{rule}, among those with diversity >= {min_diversity:.0%} of the ground truth's ({floor:.2f})"
         runs, rule = (diverse, rule) if diverse else (runs, rule + NONE_DIVERSE)
-    return min(runs, key=lambda p: table[p].get("fid", np.inf)), rule
+    return min(runs, key=lambda p: table[p][criterion]), rule
+
+
+def _row(res: dict, styles: set[str]) -> dict[str, float]:
+    """A table row from an evaluation row: the pooled ``COLUMNS``, the FID of each of the validation
+    songs' ``styles`` (``fid_<style>``) and their mean (``fid_style_mean``)."""
+    row = {k: float(res[k]["all"]) for k in COLUMNS if k in res and "all" in res[k]}
+    styles = {s: float(v) for s, v in res.get("fid", {}).items() if s in styles}
+    row.update({f"fid_{s}": v for s, v in styles.items()})
+    if styles:
+        row["fid_style_mean"] = float(np.mean(list(styles.values())))
+    return row
 
 
 def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, split: str | Path | None = None,
@@ -97,7 +127,8 @@ def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, 
         ev = E.evaluate(reference=reference, ground_truth={"gt": E.ground_truth_dances(val, "gt")}, generators={},
                         test_sequences=val, classifier=classifier, cfg=cfg, log=lambda _msg: None)
     gt = ev.results["gt"]
-    table["ground truth"] = {k: float(gt[k]["all"]) for k in COLUMNS if k in gt and "all" in gt[k]}
+    own = {s.style for s in val}
+    table["ground truth"] = _row(gt, own)
     print("  ground truth: " + ", ".join(f"{k} {v:.3f}" for k, v in table["ground truth"].items()), flush=True)
     for path in paths:
         gen = Generator.load(path)
@@ -105,7 +136,7 @@ def score_checkpoints(paths: Sequence[str | Path], *, cache: str | Path | None, 
             ev = E.evaluate(reference=reference, ground_truth={}, generators={"g": (gen.generate, list(gen.styles))},
                             test_sequences=val, classifier=classifier, cfg=cfg, log=lambda _msg: None)
         res = ev.results["g"]
-        table[str(path)] = {k: float(res[k]["all"]) for k in COLUMNS if k in res and "all" in res[k]}
+        table[str(path)] = _row(res, own)
         if "epochs" in gen.metadata:
             table[str(path)]["epoch"] = int(gen.metadata["epochs"])
         print(f"  {path}: " + ", ".join(f"{k} {v:.3f}" for k, v in table[str(path)].items()), flush=True)
@@ -138,7 +169,7 @@ def _stored_scores(run_dir: Path, paths: Sequence[Path], validation: Sequence[st
 
 def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Path | None = None,
                validation: Sequence[str] = VALIDATION_SEQUENCES, classifier: str | Path | None = None,
-               min_diversity: float | None = None, reuse_scores: bool = False) -> Path:
+               min_diversity: float | None = None, reuse_scores: bool = False, criterion: str = CRITERION) -> Path:
     """Score every epoch checkpoint of ``run_dir``, write ``selected.pt`` and ``selection.json``.
 
     ``min_diversity``: the diversity floor of :func:`_lowest_fid`. ``reuse_scores``: take the scores
@@ -156,16 +187,16 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
         table = _stored_scores(run_dir, paths, validation)
     else:
         table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
-    best, rule = _lowest_fid(table, min_diversity=min_diversity)
+    best, rule = _lowest_fid(table, min_diversity=min_diversity, criterion=criterion)
     ckpt = load_checkpoint(best)
     ckpt.training_state = None
     ckpt.metadata = {**ckpt.metadata, "selection": {
-        "rule": rule, "validation_sequences": list(validation), "chosen": Path(best).name,
+        "rule": rule, "criterion": criterion, "validation_sequences": list(validation), "chosen": Path(best).name,
         "table": {(Path(p).name if p != "ground truth" else p): v for p, v in table.items()}}}
     out = run_dir / "selected.pt"
     save_checkpoint(out, ckpt)
     (run_dir / "selection.json").write_text(json.dumps(ckpt.metadata["selection"], indent=1))
-    print(f"{run_dir}: chose {Path(best).name} (FID {table[best]['fid']:.1f}, diversity "
+    print(f"{run_dir}: chose {Path(best).name} ({criterion} {table[best][criterion]:.1f}, FID {table[best]['fid']:.1f}, diversity "
           f"{table[best]['diversity']:.2f} of the ground truth's {table['ground truth']['diversity']:.2f}; {rule}) "
           f"of {len(paths)} checkpoints "
           f"in {time.time() - t0:.0f} s -> {out}")
@@ -178,14 +209,14 @@ below the final round's 0.9, because a run's own round (2 dances per song, 5 tri
 
 
 def run_candidates(run_dir: str | Path, *, validation: Sequence[str] = VALIDATION_SEQUENCES,
-                   floor: float = CANDIDATE_FLOOR) -> list[Path]:
+                   floor: float = CANDIDATE_FLOOR, criterion: str = CRITERION) -> list[Path]:
     """What a run sends to the final round, from its stored scores (:func:`_stored_scores`): its
     lowest-FID checkpoint and its lowest-FID checkpoint at least ``floor`` as diverse as the ground
     truth (one path when they coincide or none is that diverse)."""
     run_dir = Path(run_dir)
     table = _stored_scores(run_dir, sorted(run_dir.glob("epoch_*.pt"), key=_epoch_of), validation)
-    picks = [_lowest_fid(table)[0]]
-    best, rule = _lowest_fid(table, min_diversity=floor)
+    picks = [_lowest_fid(table, criterion=criterion)[0]]
+    best, rule = _lowest_fid(table, min_diversity=floor, criterion=criterion)
     if not rule.endswith(NONE_DIVERSE):
         picks.append(best)
     return [Path(p) for p in dict.fromkeys(picks)]
@@ -193,7 +224,8 @@ def run_candidates(run_dir: str | Path, *, validation: Sequence[str] = VALIDATIO
 
 def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: str | Path,
                 split: str | Path | None = None, validation: Sequence[str] = VALIDATION_SEQUENCES,
-                classifier: str | Path | None = None, min_diversity: float | None = None) -> Path:
+                classifier: str | Path | None = None, min_diversity: float | None = None,
+                criterion: str = CRITERION) -> Path:
     """Score near-tied checkpoints (of different runs) in the larger round; the lowest FID wins.
 
     A run folder among ``paths`` stands for its :func:`run_candidates`.
@@ -204,16 +236,18 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
     """
     from mdot_live.errors import CheckpointError
 
-    paths = [c for p in paths for c in (run_candidates(p, validation=validation) if Path(p).is_dir() else [p])]
+    paths = [c for p in paths
+             for c in (run_candidates(p, validation=validation, criterion=criterion) if Path(p).is_dir() else [p])]
     missing = [str(p) for p in paths if not Path(p).is_file()]
     if missing:
         raise CheckpointError(f"no such checkpoint: {', '.join(missing)}")
     table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier,
                               **FINAL_ROUND)
-    best, rule = _lowest_fid(table, min_diversity=min_diversity)
-    Path(out).write_text(json.dumps({"rule": rule, "round": FINAL_ROUND, "validation_sequences": list(validation),
+    best, rule = _lowest_fid(table, min_diversity=min_diversity, criterion=criterion)
+    Path(out).write_text(json.dumps({"rule": rule, "criterion": criterion, "round": FINAL_ROUND, "validation_sequences": list(validation),
                                      "chosen": str(best), "table": table}, indent=1))
-    print(f"final round ({rule}): {best} (FID {table[best]['fid']:.1f}, diversity {table[best]['diversity']:.2f}) "
+    print(f"final round ({rule}): {best} ({criterion} {table[best][criterion]:.1f}, FID {table[best]['fid']:.1f}, "
+          f"diversity {table[best]['diversity']:.2f}) "
           f"of {len(paths)} -> {out}")
     return Path(best)
 
@@ -230,16 +264,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--min-diversity", type=float, metavar="FRACTION",
                         help="only checkpoints with at least this fraction of the ground truth's validation "
                              "diversity compete (e.g. 0.9), in a run's selection or the final round")
+    parser.add_argument("--criterion", choices=sorted(RULES), default=CRITERION,
+                        help=f"the column the lowest of wins (default {CRITERION}; 'fid': the pooled FID of the "
+                             "rounds before the eighth)")
     parser.add_argument("--reuse-scores", action="store_true",
                         help="(runs) pick from the scores each run's selection.json holds instead of scoring again")
     args = parser.parse_args(argv)
     if args.final:
         if not args.out:
             parser.error("--final needs --out FILE.json")
-        final_round(args.paths, cache=args.cache, split=args.split, out=args.out, min_diversity=args.min_diversity)
+        final_round(args.paths, cache=args.cache, split=args.split, out=args.out, min_diversity=args.min_diversity,
+                    criterion=args.criterion)
         return 0
     for run in args.paths:
-        select_run(run, cache=args.cache, split=args.split, min_diversity=args.min_diversity,
+        select_run(run, cache=args.cache, split=args.split, min_diversity=args.min_diversity, criterion=args.criterion,
                    reuse_scores=args.reuse_scores)
     return 0
 
