@@ -118,6 +118,8 @@ def test_pipeline_end_to_end(tmp_path, tiny_classifier):
     assert "tango" in on["beat_matching"] and "tango" not in res["Ground truth"]["beat_matching"]
     for name in ("fid", "fid_k", "fid_g"):
         assert on[name]["all"] >= 0 and np.isfinite(on[name]["all"])
+    # style-wise FID: each style with test music once (tango is danced cross-style: not counted)
+    assert on["fid_style_mean"]["all"] == pytest.approx(np.mean([on["fid"][s] for s in ("waltz", "cha-cha", "rumba")]))
     assert "multimodality" in on and "multimodality" not in res["Ground truth"]
     assert on["diversity"]["all"] > 0
     assert ev.new_music["on beat"]["beat_matching_minus_chance"]["all"] > 0.4
@@ -136,6 +138,7 @@ def test_pipeline_end_to_end(tmp_path, tiny_classifier):
     blob = json.loads(paths["json"].read_text())
     assert blob["results"]["on beat"]["beat_matching"]["all"] == pytest.approx(on["beat_matching"]["all"], abs=1e-6)
     md = paths["md"].read_text()
+    assert "| Method | FID | style-wise |" in md
     for heading in ("Table 2", "Table 3", "Table 4", "standard metrics", "New music"):
         assert heading in md
     assert "25.6 ± 3.3" in md and "[63.2]" in md

@@ -289,7 +289,8 @@ def _pool_features(dances: Sequence[Dance], styles: Sequence[str], n: int, rng: 
 
 def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random.Generator,
                  pooled_styles: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
-    """FID, FID_k, FID_g per style and over ``pooled_styles`` (default: every common style)."""
+    """FID, FID_k, FID_g per style and over ``pooled_styles`` (default: every common style), and the
+    style-wise FID ``fid_style_mean``: the mean of the per-style FIDs of those styles."""
     res: dict[str, dict[str, float]] = {}
     common = [s for s in gen.deep if s in ref.deep]
     pooled = [s for s in common if pooled_styles is None or s in pooled_styles]
@@ -319,6 +320,9 @@ def _fid_metrics(gen: _Features, ref: _Features, cfg: EvalConfig, rng: np.random
             if vals:
                 res[name][s] = float(np.mean(vals))
                 res[name + "_std"][s] = float(np.std(vals))
+    styled = [res["fid"][s] for s in pooled if s in res["fid"]]
+    if styled:  # the selection's criterion: every style counts once, whatever the pooled mixture does
+        res["fid_style_mean"] = {"all": float(np.mean(styled))}
     return res
 
 
@@ -674,12 +678,14 @@ def _markdown(ev: EvalResult, paper_rows: dict[str, str], header: str) -> str:
         L.append("")
     # Table 2
     L += ["## Table 2: FID (style-classifier features)", "",
-          "Lower is better. Ours: mean ± std over trials; per-style FID on that style's clips only.", "",
-          "| Method | FID | rumba | cha-cha | tango | waltz | paper row | paper FID |", "|---|---|---|---|---|---|---|---|"]
+          "Lower is better. Ours: mean ± std over trials; per-style FID on that style's clips only; "
+          "style-wise: the mean of the per-style FIDs of the styles with test songs (the selection's criterion).", "",
+          "| Method | FID | style-wise | rumba | cha-cha | tango | waltz | paper row | paper FID |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for m, res in R.items():
         row = paper_rows.get(m, "")
         pf = PAPER["fid"].get(row)
-        L.append(f"| {m} | {_fmt(_get(res, 'fid'))} ± {_fmt(_get(res, 'fid_std'))} | "
+        L.append(f"| {m} | {_fmt(_get(res, 'fid'))} ± {_fmt(_get(res, 'fid_std'))} | {_fmt(_get(res, 'fid_style_mean'))} | "
                  + " | ".join(_fmt(_get(res, 'fid', s)) for s in TABLE_STYLES)
                  + f" | {row or '–'} | {f'{pf[0]} ± {pf[1]}' if pf else '–'} |")
     # Table 3

@@ -87,12 +87,11 @@ def _lowest_fid(table: dict[str, dict], *, min_diversity: float | None = None,
 
 def _row(res: dict, styles: set[str]) -> dict[str, float]:
     """A table row from an evaluation row: the pooled ``COLUMNS``, the FID of each of the validation
-    songs' ``styles`` (``fid_<style>``) and their mean (``fid_style_mean``)."""
+    songs' ``styles`` (``fid_<style>``) and their mean (``fid_style_mean``, from the evaluation)."""
     row = {k: float(res[k]["all"]) for k in COLUMNS if k in res and "all" in res[k]}
-    styles = {s: float(v) for s, v in res.get("fid", {}).items() if s in styles}
-    row.update({f"fid_{s}": v for s, v in styles.items()})
-    if styles:
-        row["fid_style_mean"] = float(np.mean(list(styles.values())))
+    row.update({f"fid_{s}": float(v) for s, v in res.get("fid", {}).items() if s in styles})
+    if "fid_style_mean" in res:
+        row["fid_style_mean"] = float(res["fid_style_mean"]["all"])
     return row
 
 
