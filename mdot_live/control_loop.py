@@ -215,7 +215,7 @@ class ControlLoop:
             lead = self.lead_s
             while not self._stop.is_set():
                 t_stream = self.next_tick * self.period_s
-                if self.end_s is not None and t_stream > self.end_s + 1e-9:
+                if self._past_end(t_stream):
                     self._stop.wait()  # the music is over: nothing to compute ahead (the lead) past it
                     break
                 due = self.start_wall_s + t_stream
@@ -234,6 +234,9 @@ class ControlLoop:
                     self.next_tick += missed
                     t_stream = self.next_tick * self.period_s
                     due = self.start_wall_s + t_stream
+                    if self._past_end(t_stream):  # the skip went past the music's end
+                        self._stop.wait()
+                        break
                 self.stats.jitter_s.append(max(wake_delay_s(now, due, lead, self._started_s), 0.0))
                 # A queued pose leaves at its due time; one sent now leaves now.
                 self.tick(t_stream, emitted_s=t_stream if lead > 0 else now - self.start_wall_s)
@@ -245,6 +248,9 @@ class ControlLoop:
                 self.next_tick += 1
         except BaseException as exc:  # a failing sink stops the loop; the stream re-raises it
             self.error = exc
+
+    def _past_end(self, t_stream: float) -> bool:
+        return self.end_s is not None and t_stream > self.end_s + 1e-9
 
     def stop(self) -> None:
         """Stop the thread (if running) and wait for it; the clocked sinks play out their queues."""
