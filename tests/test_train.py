@@ -130,6 +130,19 @@ def test_seed_replay_starts_windows_from_generated_end_poses():
         TrainConfig(method="lstm_l2", seed_replay=0.5)
 
 
+def test_wgan_with_seed_replay_fills_the_buffer_and_resumes_exactly(tmp_path):
+    segs = _segments()
+    kw = dict(method="wgan", n_critic=2, seed_replay=0.5)
+    straight = train(tiny_config(tmp_path / "a", epochs=2, **kw), segments=segs, progress=False)
+    train(tiny_config(tmp_path / "b", epochs=1, **kw), segments=segs, progress=False)
+    resumed = train(tiny_config(tmp_path / "b", epochs=2, **kw), segments=segs, progress=False,
+                    resume=tmp_path / "b" / "run" / "last.pt")
+    wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+    assert load_checkpoint(tmp_path / "b" / "run" / "last.pt").training_state["replay"]  # the buffer travels
+
+
 def test_checkpoint_runs_in_the_generator(tmp_path):
     final = train(tiny_config(tmp_path, epochs=1), segments=_segments(), progress=False)
     gen = Generator.load(final)
@@ -195,7 +208,7 @@ def test_config_errors(tmp_path):
                                                ("wgan", 150, 128), ("mdot_v2", 50, 128), ("no_gw_v2", 50, 128),
                                                ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192),
                                                ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128),
-                                               ("no_gw_v8_replay", 50, 128)])
+                                               ("no_gw_v8_replay", 50, 128), ("wgan_v8_replay", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.paths import CONFIG_DIR
 

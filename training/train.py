@@ -104,8 +104,9 @@ class TrainConfig:
             raise ConfigError("batch_size >= 2, beats_per_sample >= 1, context_beats >= 0 and n_gen >= 1 are required")
         if not 0.0 <= self.seed_replay <= 1.0:
             raise ConfigError(f"seed_replay must lie in [0, 1], got {self.seed_replay}")
-        if self.seed_replay > 0 and self.method != "mdot":
-            raise ConfigError(f"seed_replay is implemented for method 'mdot' only, not {self.method!r}")
+        if self.seed_replay > 0 and self.method == "lstm_l2":
+            raise ConfigError("seed_replay needs a generator that is scored on distributions (mdot, wgan); "
+                              "lstm_l2 regresses each window onto its own real continuation")
 
     @property
     def uses_gw(self) -> bool:
@@ -444,9 +445,14 @@ class Trainer:
                 gen_b["seed_translation"][j_local] = buf[1][i]
 
     @torch.no_grad()
-    def _remember(self, rot: torch.Tensor, trans: torch.Tensor, style: torch.Tensor) -> None:
-        """Keep the last poses ``(B, 24, 3, 3)``, ``(B, 3)`` of generated windows, canonical, by style."""
-        rot, trans, _, _ = canonicalize(rot.detach(), trans.detach(), rot[:, None], trans[:, None])
+    def _remember(self, rot: torch.Tensor, trans: torch.Tensor, gen_b: dict) -> None:
+        """With ``seed_replay``, keep the last poses of this step's generated windows ``(B, T, ...)``,
+        canonical, by style, gathered in the global batch order (every process keeps the same buffer)."""
+        if self.cfg.seed_replay <= 0:
+            return
+        order = lambda t: torch.cat(self._halves(_gather(t.detach())))  # noqa: E731
+        rot, trans, style = order(rot)[:, -1], order(trans)[:, -1], order(gen_b["style"])
+        rot, trans, _, _ = canonicalize(rot, trans, rot[:, None], trans[:, None])
         for s in torch.unique(style).tolist():
             sel = style == s
             old_r, old_t = self.replay.get(s, (rot[:0], trans[:0]))
@@ -475,11 +481,9 @@ class Trainer:
         update_f = cfg.uses_gw and self.step % cfg.n_gen == 0
         with torch.set_grad_enabled(not update_f):
             rot, trans = self._generate(gen_b, noise)
+        self._remember(rot, trans, gen_b)
         g_rot, h_rot = self._halves(_gather(rot))
         g_tr, h_tr = self._halves(_gather(trans))
-        if cfg.seed_replay > 0:  # in the global batch order, so every process keeps the same buffer
-            self._remember(torch.cat([g_rot, h_rot])[:, -1], torch.cat([g_tr, h_tr])[:, -1],
-                           torch.cat(self._halves(_gather(gen_b["style"]))))
 
         def cost(ra, ta, rb, tb):
             return L.dance_cost_matrix(ra, ta, rb, tb, translation_weight=cfg.translation_weight,
@@ -545,7 +549,9 @@ class Trainer:
         real = dance_features(gen_b["rotations"], gen_b["root_translation"])
         update_g = self.step % cfg.n_critic == cfg.n_critic - 1
         with torch.set_grad_enabled(update_g):
-            fake = dance_features(*self._generate(gen_b, noise))
+            rot, trans = self._generate(gen_b, noise)
+            fake = dance_features(rot, trans)
+        self._remember(rot, trans, gen_b)
         if update_g:
             loss = -(dance(fake).mean() + pair(music, fake).mean())
             self.gen_opt.zero_grad(set_to_none=True)
