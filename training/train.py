@@ -451,7 +451,7 @@ class Trainer:
         if self.cfg.seed_replay <= 0:
             return
         order = lambda t: torch.cat(self._halves(_gather(t.detach())))  # noqa: E731
-        rot, trans, style = order(rot)[:, -1], order(trans)[:, -1], order(gen_b["style"])
+        rot, trans, style = order(rot[:, -1]), order(trans[:, -1]), order(gen_b["style"])
         rot, trans, _, _ = canonicalize(rot, trans, rot[:, None], trans[:, None])
         for s in torch.unique(style).tolist():
             sel = style == s
