@@ -222,7 +222,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _ddp_worker(rank: int, world: int, port: int, out_dir: str) -> None:
+def _ddp_worker(rank: int, world: int, port: int, out_dir: str, replay: float = 0.0) -> None:
     import os
 
     os.environ.update(RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1",
@@ -232,18 +232,19 @@ def _ddp_worker(rank: int, world: int, port: int, out_dir: str) -> None:
     from pathlib import Path
 
     try:
-        train(tiny_config(Path(out_dir), epochs=1), segments=_segments(), progress=False)
+        train(tiny_config(Path(out_dir), epochs=1, seed_replay=replay), segments=_segments(), progress=False)
         dist.barrier()  # rank 0 saves the export after the last step: tear down together, not while it works
     finally:
         if dist.is_initialized():
             dist.destroy_process_group()
 
 
-def test_ddp_two_processes_match_one(tmp_path):
+@pytest.mark.parametrize("replay", [0.0, 0.5])
+def test_ddp_two_processes_match_one(tmp_path, replay):
     import torch.multiprocessing as mp
 
-    mp.spawn(_ddp_worker, args=(2, _free_port(), str(tmp_path / "ddp")), nprocs=2, join=True)
-    single = train(tiny_config(tmp_path / "one", epochs=1), segments=_segments(), progress=False)
+    mp.spawn(_ddp_worker, args=(2, _free_port(), str(tmp_path / "ddp"), replay), nprocs=2, join=True)
+    single = train(tiny_config(tmp_path / "one", epochs=1, seed_replay=replay), segments=_segments(), progress=False)
     w2 = load_checkpoint(tmp_path / "ddp" / "run" / "final.pt")
     w1 = load_checkpoint(single)
     assert w2.metadata["processes"] == 2 and w1.metadata["processes"] == 1
