@@ -84,21 +84,28 @@ def test_ot_falls_on_synthetic_data(tmp_path):
     assert after < 0.7 * before, (before, after)
 
 
-@pytest.mark.parametrize("replay", [0.0, 0.5])
-def test_resume_continues_exactly(tmp_path, replay):
+def straight_and_resumed(tmp_path, **kw):
+    """Two epochs in one go (``a``) and one epoch then a resume for the second (``b``); asserts
+    that both export the same weights, bit for bit, and returns the two exports."""
     segs = _segments()
-    straight = train(tiny_config(tmp_path / "a", epochs=2, seed_replay=replay), segments=segs, progress=False)
-    train(tiny_config(tmp_path / "b", epochs=1, seed_replay=replay), segments=segs, progress=False)
-    resumed = train(tiny_config(tmp_path / "b", epochs=2, seed_replay=replay), segments=segs, progress=False,
+    straight = train(tiny_config(tmp_path / "a", epochs=2, **kw), segments=segs, progress=False)
+    train(tiny_config(tmp_path / "b", epochs=1, **kw), segments=segs, progress=False)
+    resumed = train(tiny_config(tmp_path / "b", epochs=2, **kw), segments=segs, progress=False,
                     resume=tmp_path / "b" / "run" / "last.pt")
     wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
     for k in wa:
         torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+    return straight, resumed
+
+
+@pytest.mark.parametrize("replay", [0.0, 0.5])
+def test_resume_continues_exactly(tmp_path, replay):
+    straight, resumed = straight_and_resumed(tmp_path, seed_replay=replay)
     meta = load_checkpoint(resumed).metadata
     assert meta["epochs"] == 2 and meta["steps"] > 0
     assert (tmp_path / "b" / "run" / "log.csv").read_text().count("\n") == meta["steps"] + 1
     with pytest.raises(CheckpointError, match="no training state"):
-        train(tiny_config(tmp_path / "c", epochs=2), segments=segs, progress=False, resume=resumed)
+        train(tiny_config(tmp_path / "c", epochs=2), segments=_segments(), progress=False, resume=resumed)
 
 
 def test_seed_replay_starts_windows_from_generated_end_poses():
@@ -131,15 +138,7 @@ def test_seed_replay_starts_windows_from_generated_end_poses():
 
 
 def test_wgan_with_seed_replay_fills_the_buffer_and_resumes_exactly(tmp_path):
-    segs = _segments()
-    kw = dict(method="wgan", n_critic=2, seed_replay=0.5)
-    straight = train(tiny_config(tmp_path / "a", epochs=2, **kw), segments=segs, progress=False)
-    train(tiny_config(tmp_path / "b", epochs=1, **kw), segments=segs, progress=False)
-    resumed = train(tiny_config(tmp_path / "b", epochs=2, **kw), segments=segs, progress=False,
-                    resume=tmp_path / "b" / "run" / "last.pt")
-    wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
-    for k in wa:
-        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+    straight_and_resumed(tmp_path, method="wgan", n_critic=2, seed_replay=0.5)
     assert load_checkpoint(tmp_path / "b" / "run" / "last.pt").training_state["replay"]  # the buffer travels
 
 
@@ -286,15 +285,8 @@ def test_cpu_budget_stops_at_an_epoch_end_and_is_recorded(tmp_path):
 
 
 def test_ema_export_averages_the_weights_and_resumes_exactly(tmp_path):
-    segs = _segments()
-    kw = dict(ema_decay=0.5)
-    straight = train(tiny_config(tmp_path / "a", epochs=2, **kw), segments=segs, progress=False)
-    train(tiny_config(tmp_path / "b", epochs=1, **kw), segments=segs, progress=False)
-    resumed = train(tiny_config(tmp_path / "b", epochs=2, **kw), segments=segs, progress=False,
-                    resume=tmp_path / "b" / "run" / "last.pt")
-    wa, wb = load_checkpoint(straight).weights, load_checkpoint(resumed).weights
-    for k in wa:
-        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+    segs, kw = _segments(), dict(ema_decay=0.5)
+    straight, resumed = straight_and_resumed(tmp_path, **kw)
     last = load_checkpoint(tmp_path / "a" / "run" / "last.pt")
     raw = last.training_state["weights"]
     # the export is the average, not the last weights, and the same network the Generator runs
