@@ -1,0 +1,35 @@
+# MDOT-Net round 11: configs/train/mdot_v8_replay.yaml with seed_replay 0.5 instead of 0.75: the dose-response of seed replay on seed 0 (0 = mdot_v6_gw500,
+# 0.75 = mdot_v8_replay): does a smaller share keep the drift away and the dances as diverse as without replay?
+method: mdot
+seed: 0
+split: configs/split.yaml
+out_dir: runs/mdot_v11_replay50
+threads: 1
+beats_per_sample: 2        # a sample is 2 consecutive beats (20 poses); the paper does not say (4 did not fit the budget)
+context_beats: 8           # warm-up beats of the causal context before each window
+batch_size: 128            # m
+epochs: 50                 # CHANGED: the paper converges "around 150 epochs"; 50 with the decay fit the budget
+optimizer: rmsprop
+lr: 0.001
+warmup_steps: 100          # CHANGED (added): linear warm-up; plain RMSprop at 1e-3 blew the root translation up in 3 steps
+lr_final: 0.0001           # CHANGED (added): cosine decay from lr to this over the epochs
+ema_decay: 0.99            # CHANGED (added): export the EMA of the weights (horizon ~100 generator steps); v2 checkpoints swung in FID from one to the next
+n_gen: 10
+eps: 0.01                  # CHANGED meaning: relative to the mean data-data cost (costs are in the hundreds); 0.1 relative let the generator game eq. 8
+eps_gw: 0.01               # CHANGED: paper 0.5 on raw costs; here relative to mean-normalised costs
+sinkhorn_iters: 30         # L
+gw_projections: 20         # M
+gw_weight: 500.0           # CHANGED: paper eq. (2) adds OT + GW on raw costs; ours is on mean-normalised costs, 500x puts its gradient between 300x's (~10 % of OT's) and 1000x's (~30 %)
+translation_weight: 10.0   # CHANGED (added): c = c_R + 10 c_T; the paper gives no weight
+velocity_weight: 10.0      # CHANGED (added): + 10 c_V, the same cost on frame-to-frame steps (about half the pose cost on data)
+style_cost: 1.0            # CHANGED (added): OT pairs of different styles cost one mean data cost more
+cost_method: trace
+embed_dim: 32
+seed_replay: 0.5           # CHANGED (added): share of generated windows started from a generated end pose; round 8 used 0.75 (docs/training.md "Eleventh round")
+checkpoint_every: 5
+model:
+  noise_dim: 16
+  local_dim: 128
+  context_dim: 128
+  latent_dim: 128
+  decoder_dim: 256
