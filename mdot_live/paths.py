@@ -3,12 +3,43 @@
 from __future__ import annotations
 
 import os
+import site
+import sys
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_ROOT = PACKAGE_DIR.parent
-CONFIG_DIR = REPO_ROOT / "configs"
 ASSET_DIR = PACKAGE_DIR / "assets"
+INSTALLED_CONFIGS = Path("share") / "mdot-live" / "configs"
+"""Where a wheel puts ``configs/`` under its install prefix (pyproject.toml's ``data-files``)."""
+
+
+def find_config_dir(repo_root: Path = REPO_ROOT, prefixes: tuple[str, ...] | None = None) -> Path:
+    """The project's ``configs/``: the source tree's (a checkout or an editable install), else the copy
+    a wheel installed under ``sys.prefix`` or the user base (``pip install --user``).
+
+    When neither exists the source tree's path is returned, so that the error that follows names it.
+    """
+    if prefixes is None:
+        prefixes = (sys.prefix, site.getuserbase())
+    for c in (repo_root / "configs", *(Path(p) / INSTALLED_CONFIGS for p in prefixes)):
+        if c.is_dir():
+            return c
+    return repo_root / "configs"
+
+
+CONFIG_DIR = find_config_dir()
+
+
+def project_file(path: str | Path) -> Path:
+    """A path as configs name them: absolute as is; ``configs/...`` inside :data:`CONFIG_DIR`, wherever
+    that was installed; anything else relative to the source tree."""
+    p = Path(path)
+    if p.is_absolute():
+        return p
+    if p.parts and p.parts[0] == "configs":
+        return CONFIG_DIR.joinpath(*p.parts[1:])
+    return REPO_ROOT / p
 
 
 def cache_dir(*parts: str) -> Path:

@@ -201,13 +201,21 @@ def test_config_errors(tmp_path):
         TrainConfig(method="vae")
     with pytest.raises(ConfigError, match="no such training config"):
         load_train_config(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match=r"unknown training config 'mdot_v99'.*mdot_v8_replay"):
+        load_train_config("mdot_v99")
+
+
+def test_config_by_name():
+    """``mdot train --config mdot_v8_replay`` finds the shipped YAML wherever configs/ was installed."""
+    assert load_train_config("mdot_v8_replay").seed_replay == 0.75
 
 
 @pytest.mark.parametrize("name,epochs,batch", [("mdot", 150, 128), ("no_gw", 150, 128), ("lstm_l2", 150, 128),
                                                ("wgan", 150, 128), ("mdot_v2", 50, 128), ("no_gw_v2", 50, 128),
                                                ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192),
                                                ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128),
-                                               ("no_gw_v8_replay", 50, 128), ("wgan_v8_replay", 50, 128)])
+                                               ("no_gw_v8_replay", 50, 128), ("wgan_v8_replay", 50, 128),
+                                               ("mdot_v11_replay25", 50, 128), ("mdot_v11_replay50", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.paths import CONFIG_DIR
 

@@ -38,7 +38,7 @@ from torch import nn
 from mdot_live.checkpoint import checkpoint_from_model, load_checkpoint, save_checkpoint
 from mdot_live.errors import CheckpointError, ConfigError, DataError
 from mdot_live.model import MDOTGenerator, ModelConfig, _yaw_matrix, heading_frame
-from mdot_live.paths import REPO_ROOT
+from mdot_live.paths import REPO_ROOT, project_file
 from training import losses as L
 
 __all__ = ["TrainConfig", "Trainer", "WindowData", "build_window_data", "train", "load_train_config", "main"]
@@ -114,10 +114,19 @@ class TrainConfig:
 
 
 def load_train_config(path: str | Path, **overrides) -> TrainConfig:
-    """Read a training YAML; ``overrides`` (non-None values) replace its keys."""
+    """Read a training YAML (a path, or the name of one in ``configs/train/``: ``mdot_v6_gw300``);
+    ``overrides`` (non-None values) replace its keys."""
     import yaml
 
+    from mdot_live.paths import CONFIG_DIR
+
     path = Path(path)
+    if not path.is_file() and path.suffix == "" and len(path.parts) == 1:
+        named = CONFIG_DIR / "train" / f"{path}.yaml"
+        if not named.is_file():
+            known = ", ".join(sorted(q.stem for q in (CONFIG_DIR / "train").glob("*.yaml")))
+            raise ConfigError(f"unknown training config {str(path)!r} (known: {known}; or give a path)")
+        path = named
     if not path.is_file():
         raise ConfigError(f"{path}: no such training config")
     try:
@@ -672,9 +681,7 @@ def load_segments(cfg: TrainConfig) -> list:
     from training.prepare import load_prepared
     from training.segments import beat_segments
 
-    split_path = Path(cfg.split)
-    if not split_path.is_absolute():
-        split_path = REPO_ROOT / split_path
+    split_path = project_file(cfg.split)
     split = load_split(split_path)
     seqs = [s for s in load_prepared(cfg.cache) if s.name not in split["test"]
             and (not split["train"] or s.name in split["train"])]

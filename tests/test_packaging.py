@@ -1,0 +1,47 @@
+"""What a plain ``pip install .`` (a wheel) carries: the configs beside the packages, and where they are found."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from mdot_live.paths import INSTALLED_CONFIGS, REPO_ROOT, find_config_dir, project_file
+
+
+def test_configs_found_in_an_install_prefix(tmp_path):
+    """Without a source tree, ``configs/`` is the copy under an install prefix; with both, the source tree's."""
+    no_tree = tmp_path / "site-packages"
+    no_tree.mkdir()
+    installed = tmp_path / "venv" / INSTALLED_CONFIGS
+    (installed / "robots").mkdir(parents=True)
+    assert find_config_dir(no_tree, prefixes=(str(tmp_path / "venv"),)) == installed
+    assert find_config_dir(REPO_ROOT, prefixes=(str(tmp_path / "venv"),)) == REPO_ROOT / "configs"
+    assert find_config_dir(no_tree, prefixes=()) == no_tree / "configs"  # missing: the error will name this
+
+
+def test_project_file_maps_configs_paths():
+    from mdot_live.paths import CONFIG_DIR
+
+    assert project_file("configs/split.yaml") == CONFIG_DIR / "split.yaml"
+    assert project_file("/abs/split.yaml") == Path("/abs/split.yaml")
+
+
+@pytest.mark.slow
+def test_wheel_carries_configs_checkpoint_and_urdf(tmp_path):
+    """Build the wheel as ``pip install .`` does (isolated build, pyproject.toml's setuptools) and check it holds every file the CLI's defaults need."""
+    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
+                          "-w", str(tmp_path), str(REPO_ROOT)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    (wheel,) = tmp_path.glob("mdot_live-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    data = next(n.split("/")[0] for n in names if ".data/" in n)
+    want = ["configs/split.yaml", *(str(p.relative_to(REPO_ROOT)) for p in sorted((REPO_ROOT / "configs").rglob("*.yaml")))]
+    missing = [w for w in want if f"{data}/data/{INSTALLED_CONFIGS.parent}/{w}" not in names]
+    assert not missing, f"configs missing from the wheel: {missing}"
+    for f in ("mdot_live/assets/mdot_default.pt", "mdot_live/assets/style_classifier.pt"):
+        assert f in names
+    assert any(n.startswith("robot/urdf/") for n in names)
