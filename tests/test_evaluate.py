@@ -469,3 +469,28 @@ def test_drift_table_sees_a_crouch_and_scores_whole_dances_as_eval_does(tiny_cla
     ev = E.evaluate(reference=reference, ground_truth={"gt": gt}, generators={}, test_sequences=[],
                     classifier=tiny_classifier, cfg=cfg, log=lambda s: None)
     assert table["gt"]["fid"]["whole"] == ev.results["gt"]["fid"]  # the same draws as mdot eval's row
+
+
+def test_drift_table_diversity_grows_when_each_song_sinks_to_its_own_depth(tiny_classifier):
+    """Dancers crouched to different depths in different songs look "diverse": the late parts show it."""
+    import dataclasses
+
+    from training.drift import drift_table
+
+    reference = E.ground_truth_dances(make_sequences(2, 14.0, seed=1), "train")
+    gt = E.ground_truth_dances(make_sequences(2, 50.0, seed=5), "gt")
+    spread = []
+    for k, d in enumerate(gt):  # song k keeps its first third and sinks to 1 - 0.12 k by its end
+        p = d.positions.copy()
+        low = p[:, :, 1].min(1, keepdims=True)
+        t = np.linspace(0.0, 1.0, len(p))
+        depth = 1.0 - 0.12 * k * np.clip((t - 1 / 3) * 1.5, 0.0, 1.0)
+        p[:, :, 1] = low + (p[:, :, 1] - low) * depth[:, None]
+        spread.append(dataclasses.replace(d, method="spread", positions=p))
+    cfg = E.EvalConfig(n_seeds=1, n_fid_clips=6, n_fid_trials=2, n_diversity=6, n_multimodality=2, n_trials=4,
+                       chance_phases=4)
+    table = drift_table({"gt": gt, "spread": spread}, reference, tiny_classifier, cfg)
+    div, base = table["spread"]["diversity"], table["gt"]["diversity"]
+    assert set(div) == {"whole", "first third", "middle third", "last third"}
+    assert div["last third"] > 1.5 * base["last third"], (div, base)
+    assert div["first third"] == pytest.approx(base["first third"])  # the same poses, the same draws

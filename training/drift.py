@@ -7,11 +7,16 @@ deeper and deeper). This scores the test split's dances of each checkpoint, and 
 - FID (the evaluation's own: :func:`training.evaluate.fid_scores`, same clips and seeds as
   ``mdot eval``, so the whole-song figure equals its table's) on the whole dances and on their first,
   middle and last thirds;
+- diversity (the evaluation's, paper 5.5) on the same parts: a dancer that drifts to a different
+  posture in each song looks more "diverse" late in the song than early;
 - the pelvis's height above the body's lowest joint (about 1 m with straight legs in this data),
   averaged over 1-s windows starting at ``COURSE_S`` seconds, per style.
 
-``python -m training.drift CHECKPOINT[=LABEL] ... [--cache DIR] [--seeds 5] [--out DIR]`` (``shipped``
-names the shipped checkpoint); ``--out`` writes ``drift.json`` and ``drift.png``.
+``python -m training.drift CHECKPOINT[=LABEL] ... [--cache DIR] [--seeds 5] [--out DIR] [--validation]``
+(``shipped`` names the shipped checkpoint); ``--out`` writes ``drift.json`` and ``drift.png``;
+``--validation`` dances the selection's validation songs (training split,
+:data:`training.selection.VALIDATION_SEQUENCES`) instead of the test songs, so what the selection's
+rule sees can be examined without looking at the test split.
 """
 
 from __future__ import annotations
@@ -47,7 +52,8 @@ def _part(dances: Sequence[E.Dance], start: float, stop: float) -> list[E.Dance]
 
 def drift_table(rows: dict[str, Sequence[E.Dance]], reference: Sequence[E.Dance], classifier,
                 cfg: E.EvalConfig = E.EvalConfig(), fps: float = 25.0) -> dict[str, dict]:
-    """``{row: {"fid": {part: {style or "all": value}}, "pelvis_height_m": {style: {t_s: value}}}}``.
+    """``{row: {"fid": {part: {style or "all": value}}, "diversity": {part: value},
+    "pelvis_height_m": {style: {t_s: value}}}}``.
 
     Each part is scored with the same random draws as ``mdot eval`` scores a row (its clip windows
     then lie inside the part). Course points with no dance that long are left out.
@@ -55,12 +61,15 @@ def drift_table(rows: dict[str, Sequence[E.Dance]], reference: Sequence[E.Dance]
     ref_feats = E.reference_features(reference, classifier, cfg, np.random.default_rng(cfg.seed))
     out: dict[str, dict] = {}
     for name, dances in rows.items():
-        fid = {}
+        fid, diversity = {}, {}
         for label, a, b in PARTS:
             part = _part(dances, a, b)
             if all(d.num_frames < E.CLIP_LENGTHS[0] for d in part):
                 continue
             fid[label] = E.fid_scores(part, ref_feats, classifier, cfg, E.table_rng(cfg, "test"))["fid"]
+            spread = E.spread_metrics(part, classifier, cfg, E.table_rng(cfg, "test"), multimodal=False)
+            if "all" in spread["diversity"]:
+                diversity[label] = spread["diversity"]["all"]
         course: dict[str, dict[int, float]] = {}
         for style in sorted({d.style for d in dances if not d.cross_style}):
             own = [d for d in dances if d.style == style and not d.cross_style]
@@ -71,7 +80,7 @@ def drift_table(rows: dict[str, Sequence[E.Dance]], reference: Sequence[E.Dance]
                 if vals:
                     pts[t] = float(np.mean(vals))
             course[style] = pts
-        out[name] = {"fid": fid, "pelvis_height_m": course}
+        out[name] = {"fid": fid, "diversity": diversity, "pelvis_height_m": course}
     return out
 
 
@@ -105,6 +114,10 @@ def _print(table: dict[str, dict]) -> None:
     for name, row in table.items():
         print(f"  {name[:34]:34s}" + "".join(f"{row['fid'].get(lab, {}).get('all', float('nan')):14.1f}"
                                            for lab in labels))
+    print("diversity (paper 5.5) by part of the song:")
+    for name, row in table.items():
+        print(f"  {name[:34]:34s}" + "".join(f"{row.get('diversity', {}).get(lab, float('nan')):14.2f}"
+                                           for lab in labels))
     print("pelvis above the lowest joint (m) at t seconds:")
     for name, row in table.items():
         for style, pts in row["pelvis_height_m"].items():
@@ -119,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--split", type=Path, default=None, help="train/test split (default configs/split.yaml)")
     parser.add_argument("--seeds", type=int, default=5, help="dances per test song and checkpoint (default 5)")
     parser.add_argument("--out", type=Path, default=None, help="folder for drift.json and drift.png")
+    parser.add_argument("--validation", action="store_true",
+                        help="the selection's validation songs (training split) instead of the test songs")
     args = parser.parse_args(argv)
 
     import torch
@@ -135,9 +150,15 @@ def main(argv: list[str] | None = None) -> int:
         gens.append((label, Generator.load(None if path == "shipped" else Path(path))))
     classifier = load_style_classifier(None)
     train, test = E.load_split_sequences(cache, args.split)
-    sequences = [E.eval_sequence(s) for s in test if s.has_audio]
+    if args.validation:  # as the selection scores: its songs, against all the training data
+        from training.selection import VALIDATION_SEQUENCES
+
+        songs, where = [s for s in train if s.name in VALIDATION_SEQUENCES], "validation"
+    else:
+        songs, where = test, "test"
+    sequences = [E.eval_sequence(s) for s in songs if s.has_audio]
     reference = [E.Dance("train", s.name, s.style, 0, E.sequence_positions(s), None) for s in train]
-    rows: dict[str, list[E.Dance]] = {"ground truth (test)": E.ground_truth_dances(sequences, "gt")}
+    rows: dict[str, list[E.Dance]] = {f"ground truth ({where})": E.ground_truth_dances(sequences, "gt")}
     with threadpool_limits(1):
         for label, gen in gens:
             rows[label] = E.generate_dances(gen.generate, list(gen.styles), sequences, label, args.seeds)

@@ -396,7 +396,7 @@ def _multimodality_trials(dances: Sequence[Dance], classifier: StyleClassifier, 
     return vals
 
 
-def _spread_metrics(dances: Sequence[Dance], classifier: StyleClassifier, cfg: EvalConfig,
+def spread_metrics(dances: Sequence[Dance], classifier: StyleClassifier, cfg: EvalConfig,
                     rng: np.random.Generator, *, multimodal: bool) -> dict[str, dict[str, float]]:
     res: dict[str, dict[str, float]] = {"diversity": {}, "diversity_std": {}}
     if multimodal:
@@ -503,7 +503,7 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
         else:
             res.update(fid_scores(dances, ref_feats, classifier, cfg, row_rng))
         if name != "Ground truth (train split)":
-            res.update(_spread_metrics(dances, classifier, cfg, row_rng, multimodal=is_gen))
+            res.update(spread_metrics(dances, classifier, cfg, row_rng, multimodal=is_gen))
         res.update(_physical_metrics(dances, data_speed, data_accel))
         results[name] = {k: v for k, v in res.items() if v}
         log(f"  scored {name} in {time.time() - tm:.1f} s")
@@ -514,7 +514,7 @@ def evaluate(*, reference: Sequence[Dance], ground_truth: dict[str, list[Dance]]
                 continue  # controls are defined on the test songs only
             dances = generate_dances(spec[0], spec[1], new_music, name, cfg.n_seeds, all_styles=True)
             res = _beat_metrics(dances, cfg)
-            res.update(_spread_metrics(dances, classifier, cfg, table_rng(cfg, "new music"), multimodal=True))
+            res.update(spread_metrics(dances, classifier, cfg, table_rng(cfg, "new music"), multimodal=True))
             out.new_music[name] = {k: v for k, v in res.items() if v}
             out.new_music_dances[name] = dances
             log(f"  new music: {name} ({len(dances)} dances)")
