@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -32,9 +33,16 @@ def test_project_file_maps_configs_paths():
 
 @pytest.mark.slow
 def test_wheel_carries_configs_checkpoint_and_urdf(tmp_path):
-    """Build the wheel as ``pip install .`` does (isolated build, pyproject.toml's setuptools) and check it holds every file the CLI's defaults need."""
-    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
-                          "-w", str(tmp_path), str(REPO_ROOT)], capture_output=True, text=True, timeout=300)
+    """Build the wheel as ``pip install .`` does (isolated build, pyproject.toml's setuptools) and check
+    it holds every file the CLI's defaults need. Built from a copy, so no ``build/`` lands in the tree."""
+    src = tmp_path / "src"
+    skip = shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc")
+    for name in ("mdot_live", "training", "robot", "sim", "configs"):
+        shutil.copytree(REPO_ROOT / name, src / name, ignore=skip)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO_ROOT / name, src / name)
+    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(src)],
+                         capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     (wheel,) = tmp_path.glob("mdot_live-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
