@@ -215,7 +215,8 @@ def test_config_by_name():
                                                ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192),
                                                ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128),
                                                ("no_gw_v8_replay", 50, 128), ("wgan_v8_replay", 50, 128),
-                                               ("mdot_v11_replay25", 50, 128), ("mdot_v11_replay50", 50, 128)])
+                                               ("mdot_v11_replay25", 50, 128), ("mdot_v11_replay50", 50, 128),
+                                               ("mdot_v14_gw100_replay", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.paths import CONFIG_DIR
 
