@@ -38,7 +38,7 @@ from torch import nn
 from mdot_live.checkpoint import checkpoint_from_model, load_checkpoint, save_checkpoint
 from mdot_live.errors import CheckpointError, ConfigError, DataError
 from mdot_live.model import MDOTGenerator, ModelConfig, _yaw_matrix, heading_frame
-from mdot_live.paths import REPO_ROOT, project_file
+from mdot_live.paths import CONFIG_DIR, REPO_ROOT, project_file
 from training import losses as L
 
 __all__ = ["TrainConfig", "Trainer", "WindowData", "build_window_data", "train", "load_train_config", "main"]
@@ -117,8 +117,6 @@ def load_train_config(path: str | Path, **overrides) -> TrainConfig:
     """Read a training YAML (a path, or the name of one in ``configs/train/``: ``mdot_v6_gw300``);
     ``overrides`` (non-None values) replace its keys."""
     import yaml
-
-    from mdot_live.paths import CONFIG_DIR
 
     path = Path(path)
     if not path.is_file() and path.suffix == "" and len(path.parts) == 1:
