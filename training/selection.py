@@ -16,7 +16,7 @@ their best epoch by a criterion none of them was tuned on.
 Runs of one method that end in a near-tie go to a final round: ``python -m training.selection
 --final A.pt B.pt ... --out final.json`` scores the named checkpoints on the same songs with more
 dances and FID draws (5 seeds, 10 draws instead of 2 and 3) and names the lowest by the same criterion (a scored run
-folder sends its lowest-FID checkpoint and its lowest-FID one with 85 % of the ground truth's diversity);
+folder sends its lowest checkpoint and its lowest one with 85 % of the ground truth's diversity);
 ``--min-diversity 0.9`` lets only checkpoints with at least 90 % of the ground truth's validation
 diversity compete (the evaluation issue's target, as a constraint), in a run's selection as in the
 final round. ``--reuse-scores`` picks a run's checkpoint from the table its ``selection.json`` already
@@ -210,7 +210,7 @@ below the final round's 0.9, because a run's own round (2 dances per song, 5 tri
 def run_candidates(run_dir: str | Path, *, validation: Sequence[str] = VALIDATION_SEQUENCES,
                    floor: float = CANDIDATE_FLOOR, criterion: str = CRITERION) -> list[Path]:
     """What a run sends to the final round, from its stored scores (:func:`_stored_scores`): its
-    lowest-FID checkpoint and its lowest-FID checkpoint at least ``floor`` as diverse as the ground
+    lowest-``criterion`` checkpoint and its lowest one at least ``floor`` as diverse as the ground
     truth (one path when they coincide or none is that diverse)."""
     run_dir = Path(run_dir)
     table = _stored_scores(run_dir, sorted(run_dir.glob("epoch_*.pt"), key=_epoch_of), validation)
@@ -225,7 +225,7 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
                 split: str | Path | None = None, validation: Sequence[str] = VALIDATION_SEQUENCES,
                 classifier: str | Path | None = None, min_diversity: float | None = None,
                 criterion: str = CRITERION) -> Path:
-    """Score near-tied checkpoints (of different runs) in the larger round; the lowest FID wins.
+    """Score near-tied checkpoints (of different runs) in the larger round; the lowest ``criterion`` wins.
 
     A run folder among ``paths`` stands for its :func:`run_candidates`.
 
