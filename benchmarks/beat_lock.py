@@ -1,7 +1,8 @@
 """Beat matching of live performances, with and without beat lock, against offline generation.
 
-For each song (the test split's dataset songs when ``../shared/dance_dataset`` is present, and
-the demo music of each style), the song runs through the live path as fast as possible
+For each song (the test split's dataset songs when ``../shared/dance_dataset`` is present, or
+with ``--split validation`` the model selection's validation songs, and the demo music of each
+style), the song runs through the live path as fast as possible
 (deterministic: features, online tracker, ``Generator.step`` per beat, scheduler, control loop at
 50 Hz, recorded) with beat lock on and off, and offline as ``mdot generate`` does (whole-song
 features, :meth:`mdot_live.generator.Generator.generate` over the reference beats). Each dance is
@@ -23,7 +24,8 @@ offset of the matched beats).
 
 Usage::
 
-    python benchmarks/beat_lock.py [--checkpoint PATH] [--max-songs N] [--no-dataset] [--report PATH]
+    python benchmarks/beat_lock.py [--checkpoint PATH] [--split test|validation] [--max-songs N] [--no-dataset]
+                                   [--report PATH]
 """
 
 from __future__ import annotations
@@ -156,14 +158,17 @@ def songs(args, sr, gen):
     from mdot_live.features import load_audio
     from mdot_live.paths import CONFIG_DIR, shared_dance_dataset
     from training.dataset import danced_span_s
+    from training.selection import VALIDATION_SEQUENCES
 
     out = []
     data = None if args.no_dataset else shared_dance_dataset()
     if data is not None:
         hints = style_beat_intervals(args.report)
-        split = yaml.safe_load((CONFIG_DIR / "split.yaml").read_text())["test"]
-        for style, names in split.items():
+        split = yaml.safe_load((CONFIG_DIR / "split.yaml").read_text())
+        for style, names in split["train" if args.split == "validation" else "test"].items():
             for name in names or []:
+                if args.split == "validation" and name not in VALIDATION_SEQUENCES:
+                    continue
                 path = data / name / "audio.mp3"
                 if path.is_file():
                     y = load_audio(path, sr=sr)
@@ -224,6 +229,9 @@ def main() -> None:
     p.add_argument("--max-songs", type=int, default=None)
     p.add_argument("--songs", default=None, help="comma-separated song names to keep (e.g. DANCE_W_14,demo waltz)")
     p.add_argument("--no-dataset", action="store_true")
+    p.add_argument("--split", choices=("test", "validation"), default="test",
+                   help="dataset songs to score: the test split, or the model selection's validation songs "
+                        "(training split: tune live settings there, not on the test songs)")
     p.add_argument("--demo-s", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
