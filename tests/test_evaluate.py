@@ -378,9 +378,12 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
         S.final_round(files + [run / "none.pt"], cache=tmp_path / "cache", split=split, classifier=clf,
                       validation=val, out=tmp_path / "final.json")
     chosen = S.final_round(files, cache=tmp_path / "cache", split=split, classifier=clf, validation=val,
-                           out=tmp_path / "final.json")
+                           out=tmp_path / "final.json", ship=tmp_path / "assets" / "shipped.pt")
     final = json.loads((tmp_path / "final.json").read_text())
     assert final["round"] == S.FINAL_ROUND and final["chosen"] == str(chosen)
+    shipped = load_checkpoint(tmp_path / "assets" / "shipped.pt")  # the winner's export, saying why it won
+    assert shipped.training_state is None and shipped.metadata["selection"] == final
+    assert all(torch.equal(shipped.weights[k], v) for k, v in load_checkpoint(chosen).weights.items())
     assert str(chosen) == min(map(str, files), key=lambda k: final["table"][k]["fid_style_mean"])
     pooled = S.final_round(files, cache=tmp_path / "cache", split=split, classifier=clf, validation=val,
                            out=tmp_path / "final_pooled.json", criterion="fid")  # the rule of rounds 1-8

@@ -166,6 +166,17 @@ def _stored_scores(run_dir: Path, paths: Sequence[Path], validation: Sequence[st
     return {by_name.get(k, k): v for k, v in table.items()}
 
 
+def export_selected(chosen: str | Path, out: str | Path, selection: dict) -> Path:
+    """Write the export of checkpoint ``chosen`` (no optimiser) to ``out`` with ``selection`` (the
+    rule and table that chose it) as ``metadata["selection"]``; a shipped file must say why it won."""
+    from mdot_live.checkpoint import load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(chosen)
+    ckpt.training_state = None
+    ckpt.metadata = {**ckpt.metadata, "selection": selection}
+    return save_checkpoint(out, ckpt)
+
+
 def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Path | None = None,
                validation: Sequence[str] = VALIDATION_SEQUENCES, classifier: str | Path | None = None,
                min_diversity: float | None = None, reuse_scores: bool = False, criterion: str = CRITERION) -> Path:
@@ -174,7 +185,6 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
     ``min_diversity``: the diversity floor of :func:`_lowest_fid`. ``reuse_scores``: take the scores
     from the run's ``selection.json`` (see :func:`_stored_scores`) instead of scoring again.
     """
-    from mdot_live.checkpoint import load_checkpoint, save_checkpoint
     from mdot_live.errors import CheckpointError
 
     run_dir = Path(run_dir)
@@ -187,14 +197,11 @@ def select_run(run_dir: str | Path, *, cache: str | Path | None, split: str | Pa
     else:
         table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier)
     best, rule = _lowest_fid(table, min_diversity=min_diversity, criterion=criterion)
-    ckpt = load_checkpoint(best)
-    ckpt.training_state = None
-    ckpt.metadata = {**ckpt.metadata, "selection": {
-        "rule": rule, "criterion": criterion, "validation_sequences": list(validation), "chosen": Path(best).name,
-        "table": {(Path(p).name if p != "ground truth" else p): v for p, v in table.items()}}}
-    out = run_dir / "selected.pt"
-    save_checkpoint(out, ckpt)
-    (run_dir / "selection.json").write_text(json.dumps(ckpt.metadata["selection"], indent=1))
+    selection = {"rule": rule, "criterion": criterion, "validation_sequences": list(validation),
+                 "chosen": Path(best).name,
+                 "table": {(Path(p).name if p != "ground truth" else p): v for p, v in table.items()}}
+    out = export_selected(best, run_dir / "selected.pt", selection)
+    (run_dir / "selection.json").write_text(json.dumps(selection, indent=1))
     print(f"{run_dir}: chose {Path(best).name} ({criterion} {table[best][criterion]:.1f}, FID {table[best]['fid']:.1f}, diversity "
           f"{table[best]['diversity']:.2f} of the ground truth's {table['ground truth']['diversity']:.2f}; {rule}) "
           f"of {len(paths)} checkpoints "
@@ -224,14 +231,16 @@ def run_candidates(run_dir: str | Path, *, validation: Sequence[str] = VALIDATIO
 def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: str | Path,
                 split: str | Path | None = None, validation: Sequence[str] = VALIDATION_SEQUENCES,
                 classifier: str | Path | None = None, min_diversity: float | None = None,
-                criterion: str = CRITERION) -> Path:
+                criterion: str = CRITERION, ship: str | Path | None = None) -> Path:
     """Score near-tied checkpoints (of different runs) in the larger round; the lowest ``criterion`` wins.
 
     A run folder among ``paths`` stands for its :func:`run_candidates`.
 
     ``min_diversity``: only checkpoints whose validation diversity is at least this fraction of
     the ground truth's compete (the issue's target is 0.9); see :func:`_lowest_fid`.
-    Writes ``out`` (JSON: rule, round sizes, chosen path, table) and returns the chosen path.
+    Writes ``out`` (JSON: rule, round sizes, chosen path, table) and returns the chosen path; with
+    ``ship``, also the chosen checkpoint's export there (:func:`export_selected`, the final round's
+    JSON as its ``metadata["selection"]``, e.g. ``mdot_live/assets/mdot_default.pt``).
     """
     from mdot_live.errors import CheckpointError
 
@@ -243,8 +252,11 @@ def final_round(paths: Sequence[str | Path], *, cache: str | Path | None, out: s
     table = score_checkpoints(paths, cache=cache, split=split, validation=validation, classifier=classifier,
                               **FINAL_ROUND)
     best, rule = _lowest_fid(table, min_diversity=min_diversity, criterion=criterion)
-    Path(out).write_text(json.dumps({"rule": rule, "criterion": criterion, "round": FINAL_ROUND, "validation_sequences": list(validation),
-                                     "chosen": str(best), "table": table}, indent=1))
+    result = {"rule": rule, "criterion": criterion, "round": FINAL_ROUND, "validation_sequences": list(validation),
+              "chosen": str(best), "final_round": Path(out).name, "table": table}
+    Path(out).write_text(json.dumps(result, indent=1))
+    if ship is not None:
+        print(f"shipped {best} -> {export_selected(best, ship, result)}")
     print(f"final round ({rule}): {best} ({criterion} {table[best][criterion]:.1f}, FID {table[best]['fid']:.1f}, "
           f"diversity {table[best]['diversity']:.2f}) "
           f"of {len(paths)} -> {out}")
@@ -258,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--final", action="store_true",
                         help="score the named checkpoint files in the larger final round instead")
     parser.add_argument("--out", help="with --final: where to write the table (JSON)")
+    parser.add_argument("--ship", metavar="PATH",
+                        help="with --final: also write the winner's export there, the table in its metadata "
+                             "(e.g. mdot_live/assets/mdot_default.pt)")
     parser.add_argument("--cache", help="prepared data (default: the user cache 'prepared')")
     parser.add_argument("--split", help="split YAML (default: configs/split.yaml)")
     parser.add_argument("--min-diversity", type=float, metavar="FRACTION",
@@ -269,11 +284,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reuse-scores", action="store_true",
                         help="(runs) pick from the scores each run's selection.json holds instead of scoring again")
     args = parser.parse_args(argv)
+    if args.ship and not args.final:
+        parser.error("--ship goes with --final (a run's own choice is written as RUN_DIR/selected.pt)")
     if args.final:
         if not args.out:
             parser.error("--final needs --out FILE.json")
         final_round(args.paths, cache=args.cache, split=args.split, out=args.out, min_diversity=args.min_diversity,
-                    criterion=args.criterion)
+                    criterion=args.criterion, ship=args.ship)
         return 0
     for run in args.paths:
         select_run(run, cache=args.cache, split=args.split, min_diversity=args.min_diversity, criterion=args.criterion,
