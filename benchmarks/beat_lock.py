@@ -76,7 +76,8 @@ class Collect:
 
 def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float, activation: str,
                 rate_hz: float = 50.0, given_beats: np.ndarray | None = None, tempo_prior_bpm: float | None = 120.0,
-                tempo_prior_octaves: float = 1.0, latency_s: float | None = None, tracker_kwargs: dict | None = None):
+                tempo_prior_octaves: float = 1.0, latency_s: float | None = None, tracker_kwargs: dict | None = None,
+                beat_grid: int | None = None):
     from mdot_live.audio_in import ArraySource
     from mdot_live.beats import OnlineBeatTracker
     from mdot_live.motion import Motion
@@ -92,7 +93,7 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
         tracker = GivenBeats(given_beats, lead_s, fc.fps)
     perf = Performance(ArraySource(y, sr=sr, fast=True), gen, [sink], tracker=tracker,
                        config=PerformanceConfig(style=style, seed=seed, beat_lock=beat_lock, control_rate_hz=rate_hz,
-                                                lead_s=lead_s))
+                                                lead_s=lead_s, **({} if beat_grid is None else {"beat_grid": beat_grid})))
     report = perf.run()
     return Motion(np.stack(sink.rot), np.stack(sink.trans), rate_hz), report
 
@@ -246,6 +247,8 @@ def main() -> None:
     p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
     p.add_argument("--span", choices=("song", "danced"), default="song",
                    help="score a dataset song from its first to its last reference beat, or only inside its danced span")
+    p.add_argument("--beat-grid", type=int, default=None, metavar="N",
+                   help="the live path's beat grid (beats in the fit; 0: the tracker's beats; default: the live default)")
     p.add_argument("--tracker-kwargs", type=json.loads, default={},
                    help='JSON of further OnlineBeatTracker settings for every live column, e.g. '
                         '\'{"soft_window_frames": null}\' (a baseline in the same run)')
@@ -299,7 +302,7 @@ def main() -> None:
                                       lead_s=args.alt_lead_s if key == "alt_lead" else lead_s,
                                       activation=args.tracker, given_beats=ref if given else None, tempo_prior_bpm=bpm,
                                       tempo_prior_octaves=args.prior_octaves if prior else 1.0,
-                                      latency_s=args.latency_s, tracker_kwargs=kwargs)
+                                      latency_s=args.latency_s, tracker_kwargs=kwargs, beat_grid=args.beat_grid)
             res[key] = score(motion, ref, span)
             if not given:
                 agree[key] = tracker_agreement(rep, ref, span if args.span == "danced" else None)

@@ -28,11 +28,12 @@ import gc
 import sys
 import time
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from mdot_live.audio_in import AudioSource
+from mdot_live.beat_grid import BeatGrid
 from mdot_live.control_loop import ControlLoop
 from mdot_live.errors import AudioError, ConfigError
 from mdot_live.scheduler import Scheduler
@@ -76,6 +77,11 @@ class PerformanceConfig:
         tempo change, beats resuming) reaches the poses this long after it is heard (the fade to
         idle when beats stop is timed on the stream clock: unchanged). 80 ms since the sixth
         round (40 before: the live process's 42-89 ms stalls cost ticks; docs/live.md).
+    beat_grid : int
+        Announced beats a least-squares beat grid is fitted through (:class:`~mdot_live.beat_grid.
+        BeatGrid`); the model, the music slices and the scheduler get the grid's times and
+        intervals, steadier than the tracker's own (seventh round, docs/live.md). 0: the
+        tracker's beats as announced.
     """
 
     style: str = "auto"
@@ -86,8 +92,11 @@ class PerformanceConfig:
     history_s: float = 8.0
     realtime_priority: int | None = None
     queue_lead_s: float = 0.08
+    beat_grid: int = 8
 
     def __post_init__(self) -> None:
+        if self.beat_grid < 0:
+            raise ConfigError(f"beat_grid {self.beat_grid} must be 0 (off) or a number of beats")
         if not 0.0 <= self.queue_lead_s < self.lead_s:
             raise ConfigError(f"queue_lead_s {self.queue_lead_s:g} s must be at least 0 and below the announcement "
                               f"lead_s {self.lead_s:g} s (a beat's poses are queued after it is announced)")
@@ -114,6 +123,7 @@ class BeatRecord:
     step_ms: float
     ready_s: float
     phase: float
+    tracked_s: float = float("nan")
     pose_s: float | None = None
 
 
@@ -231,6 +241,7 @@ class Performance:
 
             tracker = OnlineBeatTracker(fc, lead_frames=max(1, int(round(self.config.lead_s * fc.fps))))
         self.tracker = tracker
+        self.grid = BeatGrid(self.config.beat_grid) if self.config.beat_grid else None
         self.style_hint = style_hint
         self.status = status
         self.feature_fps = fc.fps
@@ -297,6 +308,10 @@ class Performance:
         history.append(frames)
         for ev in events:
             self._events_seen += 1
+            tracked_s = ev.time_s
+            if self.grid is not None:
+                t, interval = self.grid.update(ev.time_s, ev.interval_s)
+                ev = replace(ev, time_s=t, interval_s=interval)
             if self._state is None:
                 style = self._choose_style()
                 if style is None:
@@ -318,7 +333,7 @@ class Performance:
                 index=len(self.beats), time_s=ev.time_s, emitted_s=ev.emitted_s, interval_s=ev.interval_s,
                 confidence=ev.confidence, block_end_s=block_end_s, arrival_s=arrival,
                 features_ms=(t1 - t0) * 1e3, tracker_ms=(t2 - t1) * 1e3, step_ms=step_ms,
-                ready_s=self._now_s(block_end_s), phase=phase))
+                ready_s=self._now_s(block_end_s), phase=phase, tracked_s=tracked_s))
             self._prev_beat_s = ev.time_s
 
     def _music_slice(self, beat_s: float, interval_s: float, history: FeatureHistory) -> np.ndarray:

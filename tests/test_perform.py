@@ -64,8 +64,8 @@ def test_perform_records_a_file_for_its_whole_duration_deterministically(fake_ge
     assert a.with_suffix(".bvh").read_text().startswith("HIERARCHY")
 
 
-def test_perform_without_beat_lock_runs(fake_generator, song, tmp_path):
-    assert main(perform_args(song, tmp_path / "c.npz", "--no-beat-lock", "--rate", "100")) == 0
+def test_perform_without_beat_lock_or_beat_grid_runs(fake_generator, song, tmp_path):
+    assert main(perform_args(song, tmp_path / "c.npz", "--no-beat-lock", "--rate", "100", "--beat-grid", "0")) == 0
     assert load_npz(tmp_path / "c.npz").fps == 100.0
 
 
@@ -92,7 +92,8 @@ def test_missing_and_busy_microphones_are_clear_errors(fake_generator, monkeypat
                                            (["--tempo-bpm", "0"], "--tempo-bpm must be above 0, got 0"),
                                            (["--tempo-bpm", "-90"], "--tempo-bpm must be above 0"),
                                            (["--duration-s", "0"], "--duration-s must be above 0 s"),
-                                           (["--duration-s", "-1"], "--duration-s must be above 0 s")])
+                                           (["--duration-s", "-1"], "--duration-s must be above 0 s"),
+                                           (["--beat-grid", "-2"], "beat_grid -2 must be 0 (off)")])
 def test_bad_options_are_refused(fake_generator, song, tmp_path, capsys, extra, message):
     assert main(perform_args(song, tmp_path / "y.npz", *extra)) == 1
     assert message in capsys.readouterr().err

@@ -15,6 +15,7 @@ from mdot_live import rotations as R
 from mdot_live.audio_in import ArraySource, file_source
 from mdot_live.beats import OnlineBeatTracker
 from mdot_live.control_loop import ControlLoop
+from mdot_live.errors import ConfigError
 from mdot_live.features import FeatureConfig
 from mdot_live.motion import load_npz
 from mdot_live.scheduler import Scheduler
@@ -290,6 +291,48 @@ def test_each_beat_reaches_the_scheduler_ahead_of_playback_and_moves_the_poses_a
         assert now_s == pytest.approx(b.block_end_s + config.queue_lead_s, abs=1e-9)
         assert slack - 1.0 / fc.fps < beat_s - now_s <= slack + 1e-9
         assert last_pose_s + 1.0 / RATE_HZ - b.block_end_s == pytest.approx(config.queue_lead_s, abs=1e-9)
+
+
+def test_the_dance_is_timed_by_the_beat_grid_and_the_trackers_own_beats_are_kept(rng):
+    """Jittered announcements: the model, the scheduler and the record get the grid's steadier
+    beats (``time_s``), the record also the tracker's (``tracked_s``); ``beat_grid=0`` is the tracker."""
+    from mdot_live.beats import BeatEvent
+
+    jitter = rng.uniform(-0.03, 0.03, 100)
+
+    class JitteryTracker:  # announces a 0.5 s beat 0.16 s ahead, each time off by up to 30 ms
+        tempo_bpm, style, meter = 120.0, None, None
+
+        def __init__(self):
+            self.n, self.k, self.jitter = 0, 0, jitter
+
+        def push(self, frames):
+            self.n += len(frames)
+            now, out = self.n / 50.0, []
+            while 0.5 + 0.5 * self.k - 0.16 <= now:
+                out.append(BeatEvent(time_s=0.5 + 0.5 * self.k + self.jitter[self.k], emitted_s=now,
+                                     interval_s=0.5 + self.jitter[self.k], confidence=1.0))
+                self.k += 1
+            return out
+
+    def run(beat_grid):
+        gen = FakeGenerator()
+        perf = Performance(ArraySource(music(duration_s=10.0).y, sr=SR, fast=True), gen, [], tracker=JitteryTracker(),
+                           config=PerformanceConfig(style="cha-cha", beat_grid=beat_grid))
+        pushed, push = [], perf.scheduler.push
+        perf.scheduler.push = lambda **kw: (pushed.append((kw["beat_time_s"], kw["interval_s"])), push(**kw))[1]
+        return perf.run(), pushed
+
+    raw, raw_pushed = run(0)
+    grid, grid_pushed = run(8)
+    true = 0.5 + 0.5 * np.arange(len(grid.beats))
+    assert [b.tracked_s for b in grid.beats] == [b.tracked_s for b in raw.beats] == [b.time_s for b in raw.beats]
+    assert grid_pushed == [(b.time_s, b.interval_s) for b in grid.beats]
+    # the accent of each beat lands where the beat before put it: time + interval
+    ahead = lambda beats: np.array([b.time_s + b.interval_s for b in beats[8:-1]]) - true[9:len(beats)]
+    assert np.std(ahead(grid.beats)) < 0.5 * np.std(ahead(raw.beats))
+    with pytest.raises(ConfigError, match="beat_grid -1"):
+        PerformanceConfig(beat_grid=-1)
 
 
 def test_poses_cannot_be_queued_further_ahead_than_the_beats_are_announced():

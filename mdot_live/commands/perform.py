@@ -38,6 +38,9 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="generator seed")
     p.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (up to 200)")
     p.add_argument("--no-beat-lock", action="store_true", help="do not steer the dance's accents onto the beats")
+    p.add_argument("--beat-grid", type=int, default=None, metavar="N",
+                   help="time the dance by a line fitted through the last N announced beats (default 8; 0: the "
+                        "tracker's beats as announced)")
     p.add_argument("--realtime-priority", type=int, default=None, metavar="P",
                    help="in real time, run the control thread under SCHED_FIFO priority P and the clock processes "
                         "at P + 1 (1-99; Linux, root or CAP_SYS_NICE; default 50 where the system allows it, said "
@@ -128,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
                          else open_robot_process(profile=args.profile, port=args.port, rate_hz=args.rate))
     priority = choose_priority(args.realtime_priority, realtime=not args.fast)
     config = PerformanceConfig(style=args.style, seed=args.seed, control_rate_hz=args.rate,
-                               beat_lock=not args.no_beat_lock, realtime_priority=priority)
+                               beat_lock=not args.no_beat_lock, realtime_priority=priority,
+                               **({} if args.beat_grid is None else {"beat_grid": args.beat_grid}))
     status = StatusLine(enabled=not args.quiet)
     fc = gen.feature_config
     tracker = OnlineBeatTracker(fc, activation=args.tracker,
