@@ -47,10 +47,6 @@ class BeatGrid:
         self._times: deque[float] = deque(maxlen=self.window)
         self.resets = 0
 
-    def reset(self) -> None:
-        """Forget the beats so far (the next one starts a new grid)."""
-        self._times.clear()
-
     def _fit(self) -> tuple[float, float]:
         """(time at the newest beat, slope) of the least-squares line through the kept beats."""
         y = np.asarray(self._times, dtype=np.float64)
