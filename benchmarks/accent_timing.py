@@ -11,7 +11,7 @@ factored out) the live path runs as fast as possible with beat lock, once per ac
 
 Printed per piece and estimator (medians over the beats, ms after the beat): when playback passes
 the estimated accent phase (the phase rate's own error), the output's speed minima at the control
-rate (central differences), and the paper's dance beats at 25 fps (``training.metrics``), with
+rate (central differences), and the paper's dance beats at 25 fps (``training.evaluation.metrics``), with
 beat matching minus chance. Usage::
 
     python benchmarks/accent_timing.py [--demo-s 40] [--styles waltz tango]
@@ -47,12 +47,12 @@ def key_interval_accent(sch, centre: int, lead_beats: float, *, refine: bool, de
 def run(style: str, mode: str, duration_s: float, gen):
     from beat_lock import Collect, GivenBeats
 
-    from mdot_live.audio_in import ArraySource
+    from mdot_live.audio.sources import ArraySource
     from mdot_live.commands.perform import demo_music
-    from mdot_live.motion import Motion
-    from mdot_live.scheduler import Scheduler
-    from mdot_live.stream import Performance, PerformanceConfig
-    from training.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
+    from mdot_live.core.motion import Motion
+    from mdot_live.live.scheduler import Scheduler
+    from mdot_live.live.performance import Performance, PerformanceConfig
+    from training.evaluation.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
 
     fc = gen.feature_config
     music, _ = demo_music(style, duration_s=duration_s, tempo_bpm=None, sr=fc.sr)
@@ -108,7 +108,7 @@ def main() -> None:
 
     import torch
 
-    from mdot_live.generator import Generator
+    from mdot_live.dance.generator import Generator
 
     torch.set_num_threads(1)
     gen = Generator.load(args.checkpoint)

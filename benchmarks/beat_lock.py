@@ -5,8 +5,8 @@ with ``--split validation`` the model selection's validation songs, and the demo
 style), the song runs through the live path as fast as possible
 (deterministic: features, online tracker, ``Generator.step`` per beat, scheduler, control loop at
 50 Hz, recorded) with beat lock on and off, and offline as ``mdot generate`` does (whole-song
-features, :meth:`mdot_live.generator.Generator.generate` over the reference beats). Each dance is
-scored with the paper's beat matching (section 5.6; :mod:`training.metrics`: minima of the mean
+features, :meth:`mdot_live.dance.generator.Generator.generate` over the reference beats). Each dance is
+scored with the paper's beat matching (section 5.6; :mod:`training.evaluation.metrics`: minima of the mean
 joint speed at 25 fps within +-2 frames of the music beats) minus its chance level (music beats
 shifted by random fractions of their interval), over the span from the first to the last
 reference beat (``--span danced``: of a dataset song, only the part of it inside its danced span,
@@ -14,7 +14,7 @@ reference beat (``--span danced``: of a dataset song, only the part of it inside
 
 Reference beats, the same for every method: for a dataset song, librosa's offline beats (as the
 evaluation uses) brought to the style's beat level as the data preparation does
-(``mdot_live.beat_level.fix_beat_level`` with the style's median beat interval from the prepared
+(``mdot_live.beats.level.fix_beat_level`` with the style's median beat interval from the prepared
 cache's ``report.json``: two test waltzes are tracked at the eighth note); offline generation gets
 those beats. For the demo music, its true beats. Two more live columns feed the live path the
 reference beats instead of the online tracker's (announced as early as the tracker would), to
@@ -46,7 +46,7 @@ class GivenBeats:
         self.tempo_bpm = self.style = self.meter = None
 
     def push(self, frames: np.ndarray) -> list:
-        from mdot_live.beats import BeatEvent
+        from mdot_live.beats.tracker import BeatEvent
 
         self.n += len(frames)
         now, out = self.n / self.fps, []
@@ -78,10 +78,10 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
                 rate_hz: float = 50.0, given_beats: np.ndarray | None = None, tempo_prior_bpm: float | None = 120.0,
                 tempo_prior_octaves: float = 1.0, latency_s: float | None = None, tracker_kwargs: dict | None = None,
                 beat_grid: int | None = None):
-    from mdot_live.audio_in import ArraySource
-    from mdot_live.beats import OnlineBeatTracker
-    from mdot_live.motion import Motion
-    from mdot_live.stream import Performance, PerformanceConfig
+    from mdot_live.audio.sources import ArraySource
+    from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.core.motion import Motion
+    from mdot_live.live.performance import Performance, PerformanceConfig
 
     sink = Collect()
     fc = gen.feature_config
@@ -101,7 +101,7 @@ def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float,
 def score(motion, music_beats_s, span_s) -> tuple[float, float, int, float]:
     """(beat matching, chance level, dance beats, median offset in ms of the dance beat nearest
     each music beat, within a quarter of the beat interval) of ``motion`` within ``span_s``."""
-    from training.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
+    from training.evaluation.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
 
     db = dance_beats(joint_positions(motion))
     db = db[(db >= span_s[0]) & (db <= span_s[1])]
@@ -120,7 +120,7 @@ def style_beat_intervals(report_path: Path) -> dict[str, float]:
     """Per style, the median beat interval (s) of the prepared training data (``report.json``)."""
     import json
 
-    from mdot_live.errors import DataError
+    from mdot_live.core.errors import DataError
 
     try:
         styles = json.loads(Path(report_path).read_text())["total"]["styles"]
@@ -131,8 +131,9 @@ def style_beat_intervals(report_path: Path) -> dict[str, float]:
 
 def reference_beats(path: Path, y: np.ndarray, sr: int, gen, hint_s: float) -> tuple[np.ndarray, str]:
     """librosa's offline beats of a song at its style's level; (beats, what the level fix did)."""
-    from mdot_live.beat_level import fix_beat_level
-    from mdot_live.features import extract_features, offline_beats
+    from mdot_live.beats.level import fix_beat_level
+    from mdot_live.audio.features import extract_features
+    from mdot_live.beats.offline import offline_beats
 
     beats = offline_beats(path=path)
     frames, _ = extract_features(y=y, sr=sr, config=gen.feature_config)
@@ -156,10 +157,10 @@ def songs(args, sr, gen):
     import yaml
 
     from mdot_live.commands.perform import DEMO_MUSIC, demo_music
-    from mdot_live.features import load_audio
-    from mdot_live.paths import CONFIG_DIR, shared_dance_dataset
-    from training.dataset import danced_span_s
-    from training.selection import VALIDATION_SEQUENCES
+    from mdot_live.audio.features import load_audio
+    from mdot_live.core.paths import CONFIG_DIR, shared_dance_dataset
+    from training.data.dataset import danced_span_s
+    from training.evaluation.selection import VALIDATION_SEQUENCES
 
     out = []
     data = None if args.no_dataset else shared_dance_dataset()
@@ -185,8 +186,8 @@ def songs(args, sr, gen):
 def offline_motion(y: np.ndarray, sr: int, gen, style: str, beats_s: np.ndarray, seed: int, *, beat_lock: bool):
     """``mdot generate``'s dance of a song over given beats (whole-song features, offline steps; with
     ``beat_lock`` timed by the live scheduler, as ``mdot generate`` does by default)."""
-    from mdot_live.features import extract_features
-    from mdot_live.generator import dance_to_beats
+    from mdot_live.audio.features import extract_features
+    from mdot_live.live.offline import dance_to_beats
 
     frames, _ = extract_features(y=y, sr=sr, config=gen.feature_config)
     return dance_to_beats(frames, beats_s, generator=gen, style=style, seed=seed, fps=25.0, beat_lock=beat_lock)
@@ -241,7 +242,7 @@ def main() -> None:
     p.add_argument("--columns", default="lock,nolock,given,given_nolock,offline,offline_nolock",
                    help=f"which dances to score, comma-separated from {', '.join(COLUMNS)} ('prior': the "
                         "tracker given a tempo prior at the style's beat interval; 'style': the tracker's own "
-                        "settings for a known style, mdot_live.beats.style_tracker_settings)")
+                        "settings for a known style, mdot_live.beats.style.style_tracker_settings)")
     p.add_argument("--latency-s", type=float, default=None,
                    help="the online tracker's latency_s (its beat times are the frame stamps less this; default: its own)")
     p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
@@ -258,9 +259,9 @@ def main() -> None:
 
     import torch
 
-    from mdot_live.generator import Generator
-    from mdot_live.paths import cache_dir
-    from mdot_live.stream import PerformanceConfig
+    from mdot_live.dance.generator import Generator
+    from mdot_live.core.paths import cache_dir
+    from mdot_live.live.performance import PerformanceConfig
 
     if args.report is None:
         args.report = cache_dir() / "prepared" / "report.json"
@@ -294,7 +295,7 @@ def main() -> None:
             bpm = style_tempo_prior_bpm(gen, style) if prior else 120.0
             kwargs = {"tempo_prior_bpm": bpm, "tempo_prior_octaves": args.prior_octaves if prior else 1.0}
             if prior == "style":  # the beat tracker's own settings for a known style
-                from mdot_live.beats import style_tracker_settings
+                from mdot_live.beats.style import style_tracker_settings
 
                 kwargs = style_tracker_settings(gen.beat_interval_hint_s(style))
             kwargs.update(args.tracker_kwargs)

@@ -55,13 +55,15 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from mdot_live.beats import (  # noqa: E402
-    N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble, OnlineBeatTracker, _import_madmom, madmom_online_beats,
-    style_tracker_settings)
-from mdot_live.beats import BeatEvent  # noqa: E402
-from mdot_live.features import FeatureConfig, StreamingFeatures, load_audio, offline_beats  # noqa: E402
-from mdot_live.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
-from training.dataset import danced_span_s  # noqa: E402
+from mdot_live.beats.tracker import OnlineBeatTracker
+from mdot_live.beats.madmom import import_madmom, madmom_online_beats
+from mdot_live.beats.style import style_tracker_settings
+from mdot_live.beats.activation import N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble
+from mdot_live.beats.tracker import BeatEvent  # noqa: E402
+from mdot_live.audio.features import FeatureConfig, StreamingFeatures, load_audio  # noqa: E402
+from mdot_live.beats.offline import offline_beats
+from mdot_live.core.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
+from training.data.dataset import danced_span_s  # noqa: E402
 
 WINDOW_S = 0.07
 
@@ -149,7 +151,7 @@ def madmom_beats(y44: np.ndarray, *, centred: bool = False) -> list:
 
 def madmom_activation(y44: np.ndarray) -> np.ndarray:
     """madmom's online beat activation (8 LSTMs, causal frames, 100 fps) of 44.1 kHz audio."""
-    madmom = _import_madmom()
+    madmom = import_madmom()
     from madmom.features.beats import RNNBeatProcessor
 
     signal = madmom.audio.signal.Signal(np.asarray(y44, dtype=np.float32), sample_rate=44100)
@@ -171,7 +173,7 @@ def madmom_dbn_times(act: np.ndarray, fps: float, stamp_offset_s: float = 0.0) -
     ``stamp_offset_s`` is added to madmom's ``frame / fps`` times (ours: frame k ends at (k+1)/fps,
     less the tracker's half-frame latency: 0.5 / fps).
     """
-    _import_madmom()
+    import_madmom()
     from madmom.features.beats import DBNBeatTrackingProcessor
 
     dbn = DBNBeatTrackingProcessor(fps=fps, online=True)
@@ -198,7 +200,7 @@ def level_scores(reference_s: np.ndarray, events: list) -> dict:
 def style_beat_intervals(items: dict[str, dict]) -> dict[str, float]:
     """Per style, the median over the trained-on songs (source "dance") of their median beat interval
     in the danced span, seconds: the tempo the live path may assume for a known style."""
-    from training.dataset import style_of
+    from training.data.dataset import style_of
 
     by_style: dict[str, list[float]] = {}
     for name, it in items.items():
@@ -592,7 +594,7 @@ def main(argv: list[str] | None = None) -> int:
         settings: dict = {}  # the tracker's defaults: what the product runs
         items = dance_items(config)
         dance = shared_dance_dataset()
-        from training.dataset import style_of
+        from training.data.dataset import style_of
 
         style_s = style_beat_intervals(items)
         print("style beat intervals (median over the trained-on songs): "

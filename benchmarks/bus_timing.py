@@ -28,7 +28,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from robot.dynamixel import DynamixelDriver, bus_time_s
     from robot.profile import load_profile
-    from sim.virtual_bus import VirtualBus, VirtualPortHandler
+    from sim.virtual_bus import VirtualBus
+    from sim.serial_port import VirtualPortHandler
 
     prof = load_profile(args.profile)
     bus = VirtualBus.from_profile(prof)

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from mdot_live.features import FeatureConfig, StreamingFeatures, extract_features, load_audio  # noqa: E402
-from mdot_live.synth import synth_music  # noqa: E402
+from mdot_live.audio.features import FeatureConfig, StreamingFeatures, extract_features, load_audio  # noqa: E402
+from mdot_live.audio.synth import synth_music  # noqa: E402
 
 
 def cpu_ms(fn, repeats: int = 3) -> float:

@@ -1,7 +1,7 @@
 """Generator step time on one CPU thread (one beat = 10 poses), p50/p99, and the real-time factor.
 
 Steps the shipped checkpoint (or ``--checkpoint``) through ``--beats`` beats of random music
-features, as the live path does (:meth:`mdot_live.generator.Generator.step`), and prints the
+features, as the live path does (:meth:`mdot_live.dance.generator.Generator.step`), and prints the
 per-step time percentiles and the real-time factor ``RTF = step time / beat duration`` at the given
 tempo (below 1: faster than real time), against a baseline in the same run: the same number of
 steps with torch's default thread count (ratio printed).
@@ -23,7 +23,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mdot_live.generator import Generator  # noqa: E402
+from mdot_live.dance.generator import Generator  # noqa: E402
 
 
 def step_times_ms(gen: Generator, beats: int, interval_s: float, seed: int = 0) -> np.ndarray:

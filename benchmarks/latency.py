@@ -34,14 +34,14 @@ import torch
 
 
 def load_generator(args):
-    from mdot_live.generator import Generator
+    from mdot_live.dance.generator import Generator
 
     if not args.untrained:
         return Generator.load(args.checkpoint), "trained" if args.checkpoint is None else str(args.checkpoint)
-    from mdot_live import rotations as R
-    from mdot_live.checkpoint import checkpoint_from_model
-    from mdot_live.features import FeatureConfig
-    from mdot_live.model import MDOTGenerator, ModelConfig
+    from mdot_live.core import rotations as R
+    from mdot_live.dance.checkpoint import checkpoint_from_model
+    from mdot_live.audio.features import FeatureConfig
+    from mdot_live.dance.model import MDOTGenerator, ModelConfig
 
     torch.manual_seed(0)
     fc = FeatureConfig()
@@ -72,7 +72,7 @@ class NullSink:
 
 def null_process():
     """A :class:`NullSink` in its own process on its own clock (where the poses leave)."""
-    from mdot_live.process_sink import ProcessSink
+    from mdot_live.live.process_sink import ProcessSink
 
     return ProcessSink(NullSink, name="null sink", clocked=True)
 
@@ -81,8 +81,8 @@ def control_baseline(rate_hz: float, duration_s: float, priority: int | None,
                      lead_s: float) -> tuple[float, float, int]:
     """Jitter p50/p99 (ms) and underruns where the poses leave, the control loop alone: scheduler
     idle, nothing else running."""
-    from mdot_live.control_loop import ControlLoop
-    from mdot_live.scheduler import Scheduler
+    from mdot_live.live.control_loop import ControlLoop
+    from mdot_live.live.scheduler import Scheduler
 
     sink = null_process().open()
     loop = ControlLoop(Scheduler(), [sink], rate_hz=rate_hz, realtime_priority=priority, lead_s=lead_s)
@@ -159,10 +159,10 @@ def main() -> None:
     args = p.parse_args()
     default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
 
-    from mdot_live.audio_in import ArraySource
-    from mdot_live.beats import OnlineBeatTracker
+    from mdot_live.audio.sources import ArraySource
+    from mdot_live.beats.tracker import OnlineBeatTracker
     from mdot_live.commands.perform import demo_music
-    from mdot_live.stream import Performance, PerformanceConfig
+    from mdot_live.live.performance import Performance, PerformanceConfig
 
     gen, label = load_generator(args)
     fc = gen.feature_config
@@ -181,7 +181,7 @@ def main() -> None:
     source = ArraySource(music.y, sr=fc.sr, play=False, name="demo music")
     sinks = [null_process()]
     if args.sim:
-        from mdot_live.sinks import open_sim_process
+        from mdot_live.commands._sinks import open_sim_process
 
         sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
     perf = Performance(source, gen, sinks, config=config, tracker=tracker)

@@ -37,7 +37,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mdot_live import rotations as R  # noqa: E402
+from mdot_live.core import rotations as R  # noqa: E402
 from training import losses as L  # noqa: E402
 
 EPS, EPS_GW, ITERS, PROJ = 0.1, 0.5, 30, 20
@@ -118,8 +118,10 @@ def training_step_ms(repeats: int) -> tuple[float, int]:
     """Median ms of a theta step of the default config on synthetic windows, and beats per step."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from synthetic_beats import synthetic_segments
-    from training.train import Trainer, build_window_data, load_train_config
-    from mdot_live.paths import CONFIG_DIR
+    from training.trainer import Trainer
+    from training.windows import build_window_data
+    from training.config import load_train_config
+    from mdot_live.core.paths import CONFIG_DIR
 
     cfg = load_train_config(CONFIG_DIR / "train" / "mdot.yaml")
     segs = synthetic_segments(n_sequences=8, n_beats=200, styles=("waltz", "tango", "cha-cha", "rumba"))

@@ -7,7 +7,7 @@ Sets of dances (``--sets``, all three by default; ``none`` with ``--push`` runs 
 
 - ``dataset``: every prepared dance ``DANCE_*.npz`` in ``--cache``;
 - ``generated``: what the shipped generator makes for ``--generated`` gtzan_dev clips of the beat
-  dataset, music it was not trained on (:func:`mdot_live.generator.dance_to_audio`, as ``mdot
+  dataset, music it was not trained on (:func:`mdot_live.live.offline.dance_to_audio`, as ``mdot
   generate``, seed ``--gen-seed``); generated once into ``--gen-cache`` (a folder per checkpoint)
   and reused from there;
 - ``random``: ``--random`` seeded random smooth dances (:func:`sim.play.random_dance`, 30 s).
@@ -82,12 +82,12 @@ def generated_dances(n: int, gen_cache: str | Path | None = None, *, seed: int =
 
     The clips are spread evenly over the sorted clip list; the styles go round :data:`STYLES`;
     ``limit``: only the first that many of them.
-    Each dance is :func:`mdot_live.generator.dance_to_audio` (what ``mdot generate --audio CLIP --style
+    Each dance is :func:`mdot_live.live.offline.dance_to_audio` (what ``mdot generate --audio CLIP --style
     STYLE --seed SEED`` runs), written once to ``gen_cache/<checkpoint hash>/`` and reused from there.
     """
-    from mdot_live.errors import ConfigError
-    from mdot_live.generator import DEFAULT_CHECKPOINT
-    from mdot_live.paths import cache_dir, shared_beat_dataset
+    from mdot_live.core.errors import ConfigError
+    from mdot_live.dance.generator import DEFAULT_CHECKPOINT
+    from mdot_live.core.paths import cache_dir, shared_beat_dataset
 
     root = Path(beat_data) if beat_data else shared_beat_dataset()
     clips = sorted((Path(root) / "gtzan_dev").glob("*.flac")) if root else []
@@ -104,8 +104,9 @@ def generated_dances(n: int, gen_cache: str | Path | None = None, *, seed: int =
         name = f"{clip.stem}_{style}_seed{seed}"
         path = folder / f"{name}.npz"
         if not path.exists():
-            from mdot_live.generator import Generator, dance_to_audio
-            from mdot_live.motion import save_npz
+            from mdot_live.dance.generator import Generator
+            from mdot_live.live.offline import dance_to_audio
+            from mdot_live.export.npz import save_npz
 
             generator = generator or Generator.load()
             t = time.perf_counter()
@@ -240,7 +241,7 @@ def markdown_table(summary: dict) -> str:
 def window(motion, time_s: float, before_s: float, after_s: float):
     """The part of ``motion`` from ``before_s`` before ``time_s`` to ``after_s`` after it (its arrays
     sliced), and where ``time_s`` falls in it (s)."""
-    from mdot_live.motion import Motion
+    from mdot_live.core.motion import Motion
 
     a = max(0, int(math.floor((time_s - before_s) * motion.fps)))
     b = min(motion.num_frames, int(math.ceil((time_s + after_s) * motion.fps)) + 1)

@@ -137,13 +137,14 @@ def main() -> None:
 
     from latency import load_generator, null_process
 
-    from mdot_live.audio_in import ArraySource
-    from mdot_live.beats import OnlineBeatTracker
-    from mdot_live.control_loop import ControlLoop
-    from mdot_live.scheduler import Scheduler
-    from mdot_live.sinks import Recorder, open_sim_process
-    from mdot_live.stream import Performance, PerformanceConfig
-    from mdot_live.synth import synth_music
+    from mdot_live.audio.sources import ArraySource
+    from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.live.control_loop import ControlLoop
+    from mdot_live.live.scheduler import Scheduler
+    from mdot_live.commands._sinks import open_sim_process
+    from mdot_live.live.recorder import Recorder
+    from mdot_live.live.performance import Performance, PerformanceConfig
+    from mdot_live.audio.synth import synth_music
 
     gen, label = load_generator(args)
     fc = gen.feature_config

@@ -179,7 +179,7 @@ def machine_freezes(duration_s: float, *, period_s: float = 0.001, late_s: float
     Doing nothing but sleep, such a thread is late only when the machine did not run it: another
     task of higher priority (none, under SCHED_FIFO) or the virtual machine itself not running.
     """
-    from mdot_live.clock_process import set_realtime_priority
+    from mdot_live.live.clock import set_realtime_priority
 
     if priority:
         set_realtime_priority(priority, "the freeze probe")

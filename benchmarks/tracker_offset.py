@@ -30,8 +30,8 @@ import numpy as np
 
 def announced_beats(y: np.ndarray, fc, *, lead_s: float, latency_s: float | None, activation="net") -> np.ndarray:
     """Beat times the online tracker announces over ``y``, 20 ms blocks as in the live path."""
-    from mdot_live.beats import OnlineBeatTracker
-    from mdot_live.features import StreamingFeatures
+    from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.audio.features import StreamingFeatures
 
     features = StreamingFeatures(fc)
     tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)),
@@ -70,10 +70,11 @@ def gtzan(args) -> None:
     root_dir = str(Path(__file__).resolve().parents[1])
     if root_dir not in sys.path:  # training/ is not an installed package
         sys.path.insert(0, root_dir)
-    from mdot_live.beats import SHIPPED_TAGS, BeatActivationEnsemble
-    from mdot_live.features import FeatureConfig, load_audio, offline_beats
-    from mdot_live.paths import ASSET_DIR, shared_beat_dataset
-    from mdot_live.stream import PerformanceConfig
+    from mdot_live.beats.activation import SHIPPED_TAGS, BeatActivationEnsemble
+    from mdot_live.audio.features import FeatureConfig, load_audio
+    from mdot_live.beats.offline import offline_beats
+    from mdot_live.core.paths import ASSET_DIR, shared_beat_dataset
+    from mdot_live.live.performance import PerformanceConfig
     from training.train_beat_net import fold_net_name, gtzan_clips
 
     torch.set_num_threads(1)
@@ -119,10 +120,10 @@ def main() -> None:
     import yaml
     from beat_lock import reference_beats, style_beat_intervals
 
-    from mdot_live.features import load_audio
-    from mdot_live.generator import Generator
-    from mdot_live.paths import CONFIG_DIR, cache_dir, shared_dance_dataset
-    from mdot_live.stream import PerformanceConfig
+    from mdot_live.audio.features import load_audio
+    from mdot_live.dance.generator import Generator
+    from mdot_live.core.paths import CONFIG_DIR, cache_dir, shared_dance_dataset
+    from mdot_live.live.performance import PerformanceConfig
 
     torch.set_num_threads(1)
     gen = Generator.load()

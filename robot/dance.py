@@ -40,11 +40,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mdot_live.skeleton import JOINT_INDEX, forward_kinematics
+from mdot_live.core.skeleton import JOINT_INDEX, forward_kinematics
 from robot.balance import ComPlanner
-from robot.kinematics import RobotKinematics, convex_hull_2d, rot_x, rot_y, rot_z
+from robot.kinematics import RobotKinematics, bounded_follow, convex_hull_2d, rot_x, rot_y, rot_z
 from robot.profile import RobotProfile
-from robot.retarget import bounded_follow
 from robot.steps import StepDetector, StepThresholds
 from robot.whole_body import FEET, WholeBody
 

@@ -15,7 +15,7 @@ or after a failed read, which is counted, never raised).
 Safety sits in the write path: every goal is clipped to the profile limits and to the velocity
 limit for one tick, and the angles actually sent are returned. A servo hardware error
 (overload, overheating, voltage, ...) or a lost bus triggers :meth:`safe_stop`: stop streaming,
-hold the present position, then torque off, and raise :class:`~mdot_live.errors.BusError`
+hold the present position, then torque off, and raise :class:`~mdot_live.core.errors.BusError`
 naming the servo. :meth:`close` eases to the rest pose at a safe speed before torque off.
 """
 
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import dynamixel_sdk as sdk
 import numpy as np
 
-from mdot_live.errors import BusError
+from mdot_live.core.errors import BusError
 from robot.imu import ImuReading, decode_imu_block
 from robot.profile import RobotProfile
 from robot.tables import (

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mdot_live.errors import ConfigError
+from mdot_live.core.errors import ConfigError
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -183,6 +183,15 @@ def inside_margin_m(point_xy: np.ndarray, hull: np.ndarray) -> float:
         n = np.array([-e[1], e[0]]) / np.linalg.norm(e)   # inward normal of a CCW polygon
         d = min(d, float(np.dot(point_xy - a, n)))
     return d
+
+
+def bounded_follow(x: np.ndarray, v: np.ndarray, target: np.ndarray, v_max: np.ndarray,
+                    a_max: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """One step toward ``target`` with speed and acceleration bounds (braking in time)."""
+    e = target - x
+    v_want = np.sign(e) * np.minimum(v_max, np.sqrt(2.0 * a_max * np.abs(e)))
+    v = v + np.clip(v_want - v, -a_max * dt, a_max * dt)
+    return x + v * dt, v
 
 
 def leg_ik(hip_pos: np.ndarray, torso_rot: np.ndarray, ankle_pos: np.ndarray, foot_rot: np.ndarray,

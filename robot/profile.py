@@ -3,7 +3,7 @@
 A profile (YAML under ``configs/robots/``) names the port, baud rate, protocol and, per servo,
 the joint, bus ID, model, direction sign, zero offset, limits in degrees and velocity limit.
 Loading checks it against itself, the servo model's range and the URDF; any contradiction is a
-:class:`~mdot_live.errors.ConfigError` naming ``file:line``. An optional ``imu:`` entry names the
+:class:`~mdot_live.core.errors.ConfigError` naming ``file:line``. An optional ``imu:`` entry names the
 IMU device on the bus (``{id: 200, model: OpenCR-OP3}``, the OP3's sub-controller); without one the
 robot has no IMU (``RobotProfile.imu`` is None).
 
@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from mdot_live.errors import ConfigError
-from mdot_live.paths import CONFIG_DIR
+from mdot_live.core.errors import ConfigError
+from mdot_live.core.paths import CONFIG_DIR
 from robot.tables import DEVICES, MODELS, DeviceTable, ModelTable
 
 URDF_DIR = Path(__file__).resolve().parent / "urdf"

@@ -26,9 +26,10 @@ import math
 
 import numpy as np
 
-from mdot_live import rotations as R
-from mdot_live.skeleton import JOINT_INDEX, forward_kinematics, rest_offsets
-from robot.kinematics import RobotKinematics, convex_hull_2d, inside_margin_m, leg_ik, rot_x, rot_y, rot_z
+from mdot_live.core import rotations as R
+from mdot_live.core.skeleton import JOINT_INDEX, forward_kinematics, rest_offsets
+from robot.kinematics import (RobotKinematics, bounded_follow, convex_hull_2d, inside_margin_m, leg_ik, rot_x, rot_y,
+                              rot_z)
 from robot.profile import RobotProfile
 
 MODES = ("dance", "stable", "upper", "full")
@@ -63,15 +64,6 @@ def _decompose_yxz(q: np.ndarray) -> tuple[float, float]:
     b = math.asin(max(-1.0, min(1.0, -q[1, 2])))
     a = math.atan2(q[0, 2], q[2, 2])
     return a, b
-
-
-def bounded_follow(x: np.ndarray, v: np.ndarray, target: np.ndarray, v_max: np.ndarray,
-                    a_max: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """One step toward ``target`` with speed and acceleration bounds (braking in time)."""
-    e = target - x
-    v_want = np.sign(e) * np.minimum(v_max, np.sqrt(2.0 * a_max * np.abs(e)))
-    v = v + np.clip(v_want - v, -a_max * dt, a_max * dt)
-    return x + v * dt, v
 
 
 def _wrap(a: float) -> float:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mdot_live.skeleton import JOINT_INDEX, forward_kinematics
+from mdot_live.core.skeleton import JOINT_INDEX, forward_kinematics
 
 J = JOINT_INDEX
 FEET = (("left_ankle", "left_foot"), ("right_ankle", "right_foot"))

@@ -1,7 +1,7 @@
 """Play a dance through retarget -> driver -> virtual bus -> pybullet, and measure it.
 
 :func:`play` takes a recorded or generated dance (AIST++-style ``.npz``, a prepared-cache
-``.npz`` with ``rotations``/``root_translation``/``fps``, or a :class:`~mdot_live.motion.Motion`),
+``.npz`` with ``rotations``/``root_translation``/``fps``, or a :class:`~mdot_live.core.motion.Motion`),
 resamples it to the control rate (slerp), streams it through :class:`sim.sink.SimSink` and
 returns the report: ``falls``, ``seconds``, ``tracking_rms_deg``, ``limit_violations``,
 ``velocity_violations``, ``self_collisions``, ``bus_errors`` (plus per-minute rates, the
@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mdot_live import rotations as R
-from mdot_live.errors import ConfigError, DataError
-from mdot_live.motion import Motion, motion_from_aist, read_npz
-from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS
+from mdot_live.core import rotations as R
+from mdot_live.core.errors import ConfigError, DataError
+from mdot_live.core.motion import Motion
+from mdot_live.export.npz import motion_from_aist, read_npz
+from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS
 
 
 def load_dance(path: str | Path) -> Motion:

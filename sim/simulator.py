@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from mdot_live.errors import ConfigError
+from mdot_live.core.errors import ConfigError
 from robot.kinematics import RobotKinematics
 from robot.profile import RobotProfile
 from robot.tables import AX_SPEED_UNIT_DPS, XM_VELOCITY_UNIT_DPS, Reg

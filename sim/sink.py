@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mdot_live.errors import ConfigError
+from mdot_live.core.errors import ConfigError
 from robot.dynamixel import DynamixelDriver
 from robot.profile import RobotProfile, load_profile
 from robot.sink import RobotSink
 from sim.simulator import Simulator
 from sim.trace import SimTrace
-from sim.virtual_bus import FaultPlan, VirtualBus, VirtualPortHandler
+from sim.virtual_bus import FaultPlan, VirtualBus
+from sim.serial_port import VirtualPortHandler
 
 
 class SimSink(RobotSink):

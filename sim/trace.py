@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mdot_live.errors import DataError, MdotError
+from mdot_live.core.errors import DataError, MdotError
 
 __all__ = ["SimTrace", "TRACE_KEYS", "lift_offs_s", "load_trace"]
 

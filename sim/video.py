@@ -6,7 +6,7 @@ camera that follows the torso's horizontal path (smoothed over about a second), 
 floor drawn here with a soft shadow under the centre of mass. (TinyRenderer's cost grows with the
 pixels a shape covers: a ground plane in the scene made a 640 x 360 frame 100 to 140 ms on the
 development machine, the robot alone about 20 ms.) Beside it, the SMPL figure the robot was
-retargeted from, in the same three-quarter view (:data:`mdot_live.render.AZIMUTH_DEG`, its left
+retargeted from, in the same three-quarter view (:data:`mdot_live.export.video.AZIMUTH_DEG`, its left
 on the image's right as the robot's). MP4 (H.264, the music muxed in when given) or GIF.
 """
 
@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from mdot_live.errors import ConfigError, MdotError
-from mdot_live.render import AZIMUTH_DEG, ELEVATION_DEG, mux_audio, project
-from mdot_live.skeleton import JOINT_NAMES, PARENTS, forward_kinematics
+from mdot_live.core.errors import ConfigError, MdotError
+from mdot_live.export.video import AZIMUTH_DEG, ELEVATION_DEG, mux_audio, project
+from mdot_live.core.skeleton import JOINT_NAMES, PARENTS, forward_kinematics
 from sim.simulator import disconnect
 
 __all__ = ["RobotRenderer", "follow_path", "render_trace_video", "smpl_panel"]
@@ -204,7 +204,7 @@ class RobotRenderer:
 def smpl_panel(rotations: np.ndarray, size: tuple[int, int], *, height_m: float = 2.0) -> np.ndarray:
     """The SMPL figure of one pose, standing on a floor line: ``(H, W, 3)`` uint8.
 
-    Three-quarter view (:func:`mdot_live.render.project`), left bones blue, right red, the
+    Three-quarter view (:func:`mdot_live.export.video.project`), left bones blue, right red, the
     midline dark. Drawn as the robot is asked to dance it: the root's heading (its turn about the
     vertical, which retargeting does not execute) and translation are left out, so the figure
     faces the camera as the robot does; the lowest joint stands on the floor. ``height_m``: the
@@ -278,7 +278,7 @@ def render_trace_video(path: str | Path, trace, *, urdf_path: str | Path | None 
         A :class:`sim.trace.SimTrace`'s arrays or a trace file.
     urdf_path : str or Path, optional
         The robot (default: the trace's profile's URDF).
-    motion : mdot_live.motion.Motion, optional
+    motion : mdot_live.core.motion.Motion, optional
         The SMPL figure from this motion (frame ``k`` at ``k / motion.fps`` s, a performance's
         recording) instead of the trace's own ``smpl_rotations``; the video then spans the motion.
     audio_path : str or Path, optional

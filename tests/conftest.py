@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from mdot_live.paths import shared_beat_dataset, shared_dance_dataset
+from mdot_live.core.paths import shared_beat_dataset, shared_dance_dataset
 
 torch.set_num_threads(1)
 

@@ -1,11 +1,11 @@
-"""Synthetic beat segments in the format of :func:`training.segments.beat_segments`, for fast tests."""
+"""Synthetic beat segments in the format of :func:`training.data.segments.beat_segments`, for fast tests."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from mdot_live import rotations as R
-from training.segments import BeatSegments
+from mdot_live.core import rotations as R
+from training.data.segments import BeatSegments
 
 STYLE_AMPLITUDE = {"waltz": 0.3, "tango": 0.5, "cha-cha": 0.7, "rumba": 0.4}
 

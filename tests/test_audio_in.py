@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from mdot_live import audio_in
-from mdot_live.audio_in import ArraySource, MicSource, file_source
-from mdot_live.errors import AudioError
+from mdot_live.audio import sources as audio_in
+from mdot_live.audio.sources import ArraySource, MicSource, file_source
+from mdot_live.core.errors import AudioError
 
 SR = 24000
 

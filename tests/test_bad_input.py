@@ -22,8 +22,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mdot_live.cli import main, run_tool
-from mdot_live.paths import ASSET_DIR
+from mdot_live.cli import main
+from mdot_live.core.entry import run_tool
+from mdot_live.core.paths import ASSET_DIR
 
 SR = 24000
 
@@ -33,8 +34,8 @@ def inputs(tmp_path_factory) -> SimpleNamespace:
     """One folder of bad (and a few good) files of every kind the commands read."""
     import soundfile as sf
 
-    from mdot_live.motion import save_npz
-    from mdot_live.synth import synth_music
+    from mdot_live.export.npz import save_npz
+    from mdot_live.audio.synth import synth_music
     from sim.play import synthetic_dance
 
     d = tmp_path_factory.mktemp("inputs")
@@ -90,11 +91,13 @@ def _empty_training_split(d: Path) -> None:
 
 
 def _tools():
-    from training import drift, ik, loss_balance, selection, stamp, style_classifier, train
+    from training.evaluation import drift, selection, style_classifier
+    from training.data import ik
+    from training import loss_balance, stamp, train
 
-    return {"training.selection": selection.main, "training.drift": drift.main, "training.stamp": stamp.main,
-            "training.ik": ik.main, "training.loss_balance": loss_balance.main,
-            "training.style_classifier": style_classifier.main, "training.train": train.main}
+    return {"training.evaluation.selection": selection.main, "training.evaluation.drift": drift.main, "training.stamp": stamp.main,
+            "training.data.ik": ik.main, "training.loss_balance": loss_balance.main,
+            "training.evaluation.style_classifier": style_classifier.main, "training.train": train.main}
 
 
 # (case id, argv with {name} placeholders for inputs / {out} for the case's output folder, expected text)
@@ -230,20 +233,20 @@ CASES = [
 TOOL_CASES = [
     ("training.train", "--config {dir}/none.yaml", "none.yaml"),
     ("training.train", "--config {config_list}", "config_list.yaml"),
-    ("training.selection", "{dir}/no_run", "no_run"),
-    ("training.selection", "{empty_dir}", "empty_dir"),
-    ("training.drift", "{ck_truncated} --cache {empty_dir}", "ck_truncated.pt"),
-    ("training.drift", "{ck_text} --cache {empty_dir}", "ck_text.pt"),
-    ("training.drift", "shipped --seeds 0", "--seeds"),
-    ("training.selection", "{empty_dir} --min-diversity 1.5", "--min-diversity"),
+    ("training.evaluation.selection", "{dir}/no_run", "no_run"),
+    ("training.evaluation.selection", "{empty_dir}", "empty_dir"),
+    ("training.evaluation.drift", "{ck_truncated} --cache {empty_dir}", "ck_truncated.pt"),
+    ("training.evaluation.drift", "{ck_text} --cache {empty_dir}", "ck_text.pt"),
+    ("training.evaluation.drift", "shipped --seeds 0", "--seeds"),
+    ("training.evaluation.selection", "{empty_dir} --min-diversity 1.5", "--min-diversity"),
     ("training.stamp", "{ck_truncated} --config {config_bad} --cache {empty_dir}", "config_bad.yaml"),
     ("training.stamp", "{dir}/no.pt --config mdot_v6_gw300 --cache {cache_test_only}", "no.pt"),
-    ("training.ik", "{dir}/none", "none"),
-    ("training.ik", "{empty_dir}", "empty_dir"),
+    ("training.data.ik", "{dir}/none", "none"),
+    ("training.data.ik", "{empty_dir}", "empty_dir"),
     ("training.loss_balance", "{ck_text} --config {config_list}", "config_list.yaml"),
     ("training.loss_balance", "{dir}/no.pt --config mdot_v6_gw300 --cache {empty_dir}", "no.pt"),
-    ("training.style_classifier", "--cache {empty_dir} --out {out}/c.pt", "empty_dir"),
-    ("training.style_classifier", "--cache {cache_test_only} --split {split_test_only} --out {out}/c.pt --steps 0",
+    ("training.evaluation.style_classifier", "--cache {empty_dir} --out {out}/c.pt", "empty_dir"),
+    ("training.evaluation.style_classifier", "--cache {cache_test_only} --split {split_test_only} --out {out}/c.pt --steps 0",
      "--steps"),
 ]
 
@@ -314,7 +317,7 @@ def test_a_beat_file_that_ends_early_is_danced_to_its_last_beat_and_said_so(inpu
     assert main(["generate", "--audio", str(inputs.song), "--out", str(out), "--beats", str(beats)]) == 0
     text = capsys.readouterr().out
     assert "the beats end at 3.0 s, the song at 6.0 s: dancing to the last beat" in text
-    from mdot_live.motion import load_npz
+    from mdot_live.export.npz import load_npz
 
     assert load_npz(out).duration_s < 3.2
 
@@ -330,8 +333,8 @@ def test_beats_a_little_past_the_end_are_a_trackers_prediction_and_dropped(input
 def test_generate_beats_and_perform_agree_that_noise_is_not_music(inputs, tmp_path, capsys):
     """One rule (the online tracker announces at least two beats): generate and beats refuse white
     noise, perform dances idle through it and says no beat was heard; the song passes all three."""
-    from mdot_live.features import FeatureConfig, extract_features, load_audio
-    from mdot_live.generator import MIN_MUSIC_BEATS, heard_beats
+    from mdot_live.audio.features import FeatureConfig, extract_features, load_audio
+    from mdot_live.beats.tracker import MIN_MUSIC_BEATS, heard_beats
 
     cfg = FeatureConfig()
     for name, music in (("noise", False), ("silence", False), ("song", True)):
@@ -346,7 +349,7 @@ def test_generate_beats_and_perform_agree_that_noise_is_not_music(inputs, tmp_pa
 
 
 def test_prepare_report_is_standard_json_without_nan():
-    from training.prepare import json_safe
+    from training.data.prepare import json_safe
 
     report = {"a": float("nan"), "b": [1.0, np.float32(np.inf), {"c": np.float64(2.5)}], "d": np.int64(3)}
     text = json.dumps(json_safe(report), allow_nan=False)
@@ -355,7 +358,7 @@ def test_prepare_report_is_standard_json_without_nan():
 
 def test_an_unwritable_output_is_named_by_its_own_name_not_its_part_file(tmp_path, capsys):
     """A write that fails on the hidden ``.part`` file is reported under the name the user gave."""
-    from mdot_live.cli import _exit_code
+    from mdot_live.core.entry import exit_code as _exit_code
 
     target = tmp_path / "out.npz"
 
@@ -367,8 +370,8 @@ def test_an_unwritable_output_is_named_by_its_own_name_not_its_part_file(tmp_pat
 
 
 def test_an_error_without_a_message_says_what_it_is(capsys):
-    from mdot_live.cli import _exit_code
-    from mdot_live.errors import AudioError
+    from mdot_live.core.entry import exit_code as _exit_code
+    from mdot_live.core.errors import AudioError
 
     def fails():
         raise AudioError("")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mdot_live.beat_grid import BeatGrid
+from mdot_live.beats.grid import BeatGrid
 
 
 def run(grid: BeatGrid, times, intervals):

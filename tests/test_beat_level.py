@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from mdot_live.beat_level import fix_beat_level
+from mdot_live.beats.level import fix_beat_level
 
 
 def test_beat_level_fix_halves_doubles_or_keeps():
@@ -22,8 +22,8 @@ def test_beat_level_fix_halves_doubles_or_keeps():
 def test_read_beat_times_reads_tracker_output_and_annotations(tmp_path):
     import pytest
 
-    from mdot_live.beat_level import read_beat_times
-    from mdot_live.errors import DataError
+    from mdot_live.beats.level import read_beat_times
+    from mdot_live.core.errors import DataError
 
     out = tmp_path / "beats.txt"
     out.write_text("# time_s emitted_s confidence\n0.50 0.52 0.9\n\n1.00 1.01 0.8\n")

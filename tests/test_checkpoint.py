@@ -7,12 +7,12 @@ import io
 import pytest
 import torch
 
-from mdot_live import rotations as R
-from mdot_live.checkpoint import (FORMAT_VERSION, MAGIC, _HEADER, checkpoint_from_model, load_checkpoint,
+from mdot_live.core import rotations as R
+from mdot_live.dance.checkpoint import (FORMAT_VERSION, MAGIC, _HEADER, checkpoint_from_model, load_checkpoint,
                                   save_checkpoint)
-from mdot_live.errors import CheckpointError
-from mdot_live.features import FeatureConfig
-from mdot_live.model import MDOTGenerator, ModelConfig
+from mdot_live.core.errors import CheckpointError
+from mdot_live.audio.features import FeatureConfig
+from mdot_live.dance.model import MDOTGenerator, ModelConfig
 
 STYLES = ["waltz", "tango", "cha-cha", "rumba"]
 

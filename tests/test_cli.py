@@ -27,7 +27,7 @@ def test_every_command_has_a_handler():
 
 def test_eval_names_a_bad_music_folder_or_checkpoint_before_loading_data(tmp_path, capsys):
     """No data exists here: the bad --music folder and the truncated checkpoint are what is named."""
-    from mdot_live.paths import ASSET_DIR
+    from mdot_live.core.paths import ASSET_DIR
 
     base = ["eval", "--data", str(tmp_path / "data"), "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "r")]
     assert main(base + ["--music", str(tmp_path / "no_songs")]) == 1
@@ -43,7 +43,7 @@ def test_an_unwritable_output_is_a_clean_error_naming_it(tmp_path, capsys):
     """An output folder that cannot be made (its parent is a file): exit 1 with the path, no traceback."""
     import soundfile as sf
 
-    from mdot_live.synth import synth_music
+    from mdot_live.audio.synth import synth_music
 
     music = synth_music(duration_s=3.0)
     song = tmp_path / "song.wav"
@@ -71,7 +71,7 @@ def test_sigterm_stops_a_command_like_ctrl_c(tmp_path):
 
     done = tmp_path / "cleaned_up"
     code = ("import signal, sys, time\n"
-            "from mdot_live.cli import run_tool\n"
+            "from mdot_live.core.entry import run_tool\n"
             "def tool(argv):\n"
             "    try:\n"
             "        print('ready', flush=True)\n"

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from mdot_live.errors import DataError
-from training.dataset import (
+from mdot_live.core.errors import DataError
+from training.data.dataset import (
     check_song_duration, danced_span_frames, danced_span_s, list_sequences, load_sequence, song_duration_s,
     style_of, write_sequence,
 )
@@ -216,7 +216,7 @@ class _Server:
 
 
 def test_download_resumes_over_http(tmp_path, rng):
-    from training.download import download_dataset
+    from training.data.download import download_dataset
 
     payload = _zip_dataset(tmp_path, rng)
     server = _Server(payload, cut_first_at=len(payload) // 3)
@@ -237,7 +237,7 @@ def test_download_resumes_over_http(tmp_path, rng):
 
 
 def test_download_from_file_url_resumes_and_checks_content(tmp_path, rng):
-    from training.download import download_archive, download_dataset
+    from training.data.download import download_archive, download_dataset
 
     archive = tmp_path / "a.zip"
     archive.write_bytes(_zip_dataset(tmp_path, rng))
@@ -260,7 +260,7 @@ def test_download_from_file_url_resumes_and_checks_content(tmp_path, rng):
 
 
 def test_download_unreachable_server_names_the_url(tmp_path):
-    from training.download import download_archive
+    from training.data.download import download_archive
 
     with pytest.raises(DataError, match=r"http://127.0.0.1:9/x.zip: download failed"):
         download_archive("http://127.0.0.1:9/x.zip", tmp_path / "x.zip", timeout_s=2, progress=False)

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 import torch
 
-from mdot_live import rotations as R
-from mdot_live.motion import Motion
-from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS
-from training import evaluate as E
-from training import style_classifier as SC
+from mdot_live.core import rotations as R
+from mdot_live.core.motion import Motion
+from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS
+from training import evaluation as E
+from training.evaluation import metrics as M
+from training.evaluation import style_classifier as SC
 
 FPS = 25.0
 STYLE_PERIOD_S = {"waltz": 0.70, "tango": 0.55, "cha-cha": 0.48, "rumba": 0.62}
@@ -66,14 +67,14 @@ def fake_generator(shift: float):
 def tiny_classifier():
     torch.manual_seed(0)
     seqs = make_sequences(2, 14.0, seed=1)
-    data = [(E.M.joint_positions(s.motion), s.style) for s in seqs]
+    data = [(M.joint_positions(s.motion), s.style) for s in seqs]
     return SC.train_style_classifier(data, steps=100, batch_size=8, seed=0,
                                      config=SC.ClassifierConfig(channels=(8, 16), strides=(2, 2)))
 
 
 def test_classifier_separates_synthetic_styles_and_round_trips(tmp_path, tiny_classifier):
     seqs = make_sequences(1, 14.0, seed=7)
-    data = [(E.M.joint_positions(s.motion), s.style) for s in seqs]
+    data = [(M.joint_positions(s.motion), s.style) for s in seqs]
     acc = SC.clip_accuracy(tiny_classifier, data, n_clips=8)
     assert acc["all"] > 0.5  # chance is 0.25
     path = SC.save_style_classifier(tmp_path / "c.pt", tiny_classifier, {"note": "test"})
@@ -84,7 +85,7 @@ def test_classifier_separates_synthetic_styles_and_round_trips(tmp_path, tiny_cl
 
 
 def test_classifier_load_errors_name_the_file(tmp_path):
-    from mdot_live.errors import CheckpointError
+    from mdot_live.core.errors import CheckpointError
 
     with pytest.raises(CheckpointError, match="nothere.pt"):
         SC.load_style_classifier(tmp_path / "nothere.pt")
@@ -147,8 +148,8 @@ def test_pipeline_end_to_end(tmp_path, tiny_classifier):
 
 
 def write_prepared_cache(folder, seqs, *, retimed: bool):
-    from mdot_live.features import FeatureConfig
-    from training.prepare import PreparedSequence, save_prepared
+    from mdot_live.audio.features import FeatureConfig
+    from training.data.prepare import PreparedSequence, save_prepared
 
     config = FeatureConfig()
     rng = np.random.default_rng(3)
@@ -172,9 +173,9 @@ def dataset_named_cache(folder) -> list[E.EvalSequence]:
 
 
 def tiny_checkpoint(path):
-    from mdot_live.checkpoint import checkpoint_from_model, save_checkpoint
-    from mdot_live.features import FeatureConfig
-    from mdot_live.model import MDOTGenerator, ModelConfig
+    from mdot_live.dance.checkpoint import checkpoint_from_model, save_checkpoint
+    from mdot_live.audio.features import FeatureConfig
+    from mdot_live.dance.model import MDOTGenerator, ModelConfig
 
     torch.manual_seed(0)
     fc = FeatureConfig()
@@ -255,7 +256,7 @@ def test_calibration_dances_slow_down_and_stiffen_the_ground_truth():
 
 
 def test_beat_annotation_reader(tmp_path):
-    from mdot_live.errors import DataError
+    from mdot_live.core.errors import DataError
 
     song = tmp_path / "a.flac"
     assert E.read_beat_annotation(song) is None
@@ -283,8 +284,8 @@ def test_paper_rows_and_swapped_music():
 def test_raw_ground_truth_is_prepared_once_then_read_from_its_cache(tmp_path):
     import librosa
 
-    from training.dataset import write_sequence
-    from training.ik import synthesize_points
+    from training.data.dataset import write_sequence
+    from training.data.ik import synthesize_points
 
     beats = beats_for("rumba", 9.0)
     motion = dance_on_beats(beats, "rumba")
@@ -304,16 +305,16 @@ def test_raw_ground_truth_is_prepared_once_then_read_from_its_cache(tmp_path):
     hinted = E.raw_test_sequences(tmp_path / "data", ["DANCE_R_1"], tmp_path / "raw", log=logs.append,
                                   beat_interval_hints_s={"DANCE_R_1": 0.5})
     assert len(logs) == 2 and hinted[0].report["beat_interval_hint_s"] == 0.5
-    from mdot_live.errors import DataError
+    from mdot_live.core.errors import DataError
 
     with pytest.raises(DataError, match="DANCE_W_9"):
         E.raw_test_sequences(tmp_path / "data", ["DANCE_W_9"], tmp_path / "raw")
 
 
 def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_classifier):
-    from mdot_live.checkpoint import load_checkpoint
-    from mdot_live.errors import CheckpointError
-    from training import selection as S
+    from mdot_live.dance.checkpoint import load_checkpoint
+    from mdot_live.core.errors import CheckpointError
+    from training.evaluation import selection as S
 
     seqs = dataset_named_cache(tmp_path / "cache")
     split = tmp_path / "split.yaml"
@@ -328,10 +329,10 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
         torch.manual_seed(epoch)  # a different network per epoch
         ck = load_checkpoint(run / f"epoch_{epoch:04d}.pt")
         ck.weights = {k: v + 0.5 * torch.randn_like(v) if v.is_floating_point() else v for k, v in ck.weights.items()}
-        from mdot_live.checkpoint import save_checkpoint
+        from mdot_live.dance.checkpoint import save_checkpoint
 
         save_checkpoint(run / f"epoch_{epoch:04d}.pt", ck)
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="DANCE_W_2 are in the test split"):
         S.select_run(run, cache=tmp_path / "cache", split=split, classifier=clf, validation=["DANCE_W_1", "DANCE_W_2"])
@@ -397,8 +398,8 @@ def test_select_picks_the_lowest_validation_fid_and_exports_it(tmp_path, tiny_cl
 
 
 def test_final_round_rule_with_a_diversity_floor():
-    from mdot_live.errors import CheckpointError
-    from training.selection import RULE, RULES, _lowest_fid
+    from mdot_live.core.errors import CheckpointError
+    from training.evaluation.selection import RULE, RULES, _lowest_fid
 
     table = {"ground truth": {"fid_style_mean": 0.3, "fid": 0.2, "diversity": 10.0},
              "a.pt": {"fid_style_mean": 20.0, "fid": 30.0, "diversity": 7.0},  # lowest style-wise FID, not diverse enough
@@ -419,7 +420,7 @@ def test_final_round_rule_with_a_diversity_floor():
 
 
 def test_run_candidates_are_the_lowest_fid_and_the_lowest_fid_above_the_floor(tmp_path):
-    from training import selection as S
+    from training.evaluation import selection as S
 
     table = {"ground truth": {"fid_style_mean": 0.3, "diversity": 10.0},
              "epoch_0005.pt": {"fid_style_mean": 40.0, "diversity": 9.0},   # diverse enough, worst FID
@@ -437,7 +438,7 @@ def test_run_candidates_are_the_lowest_fid_and_the_lowest_fid_above_the_floor(tm
 
 
 def test_pelvis_height_is_measured_from_the_lowest_joint():
-    from training.drift import pelvis_height_m
+    from training.evaluation.drift import pelvis_height_m
 
     pos = np.zeros((2, NUM_JOINTS, 3))
     pos[:, :, 1] = 0.5
@@ -449,7 +450,7 @@ def test_pelvis_height_is_measured_from_the_lowest_joint():
 def test_drift_table_sees_a_crouch_and_scores_whole_dances_as_eval_does(tiny_classifier):
     import dataclasses
 
-    from training.drift import drift_table
+    from training.evaluation.drift import drift_table
 
     reference = E.ground_truth_dances(make_sequences(2, 14.0, seed=1), "train")
     gt = E.ground_truth_dances([s for s in make_sequences(1, 50.0, seed=5) if s.style != "tango"], "gt")
@@ -478,7 +479,7 @@ def test_drift_table_diversity_grows_when_each_song_sinks_to_its_own_depth(tiny_
     """Dancers crouched to different depths in different songs look "diverse": the late parts show it."""
     import dataclasses
 
-    from training.drift import drift_table
+    from training.evaluation.drift import drift_table
 
     reference = E.ground_truth_dances(make_sequences(2, 14.0, seed=1), "train")
     gt = E.ground_truth_dances(make_sequences(2, 50.0, seed=5), "gt")

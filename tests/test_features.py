@@ -6,16 +6,9 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from mdot_live.errors import AudioError
-from mdot_live.features import (
-    FeatureConfig,
-    StreamingFeatures,
-    beat_features,
-    extract_features,
-    frame_times_s,
-    load_audio,
-    offline_beats,
-)
+from mdot_live.core.errors import AudioError
+from mdot_live.audio.features import FeatureConfig, StreamingFeatures, beat_features, extract_features, frame_times_s, load_audio
+from mdot_live.beats.offline import offline_beats
 
 BLOCK_SIZES = [64, 256, 1000, 4096]
 

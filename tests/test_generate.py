@@ -7,9 +7,10 @@ import pytest
 import soundfile as sf
 
 from mdot_live.cli import main as cli_main
-from mdot_live.errors import CheckpointError, ConfigError, DataError
-from mdot_live.generator import Generator, dance_to_audio, retime_beats
-from mdot_live.motion import load_npz
+from mdot_live.core.errors import CheckpointError, ConfigError, DataError
+from mdot_live.dance.generator import Generator, retime_beats
+from mdot_live.live.offline import dance_to_audio
+from mdot_live.export.npz import load_npz
 
 from test_checkpoint import visible_checkpoint
 
@@ -71,7 +72,7 @@ def test_generate_motion_timeline(gen_path):
 
 def test_retime_beats_hits_key_poses_at_their_times():
     rng = np.random.default_rng(0)
-    from mdot_live import rotations as R
+    from mdot_live.core import rotations as R
 
     keys = R.axis_angle_to_matrix(0.3 * rng.normal(size=(2, 10, 24, 3)))
     trans = rng.normal(size=(2, 10, 3))
@@ -96,7 +97,7 @@ def test_errors(gen_path, tmp_path):
 
 
 def test_shipped_checkpoint_loads():
-    from mdot_live.generator import DEFAULT_CHECKPOINT
+    from mdot_live.dance.generator import DEFAULT_CHECKPOINT
 
     if not DEFAULT_CHECKPOINT.is_file():
         pytest.skip("no shipped checkpoint in this checkout")
@@ -143,7 +144,7 @@ def test_dance_to_audio_and_cli(gen_path, tmp_path):
 
 def test_dance_to_audio_brings_eighth_note_beats_to_the_style_level(gen_path, tmp_path):
     """A song tracked at twice the style's tempo dances at the style's tempo (as in training)."""
-    from mdot_live.checkpoint import load_checkpoint
+    from mdot_live.dance.checkpoint import load_checkpoint
 
     song = tmp_path / "eighths.wav"
     clicks = _click_song(song, tempo_bpm=120.0, duration_s=10.0)

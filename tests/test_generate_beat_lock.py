@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from mdot_live.cli import main as cli_main
-from mdot_live.features import beat_features
-from mdot_live.generator import Generator, dance_to_beats
-from mdot_live.motion import load_npz
+from mdot_live.audio.features import beat_features
+from mdot_live.dance.generator import Generator
+from mdot_live.live.offline import dance_to_beats
+from mdot_live.export.npz import load_npz
 
 from test_checkpoint import visible_checkpoint
 from test_generate import _click_song
@@ -34,7 +35,7 @@ def song():
 
 def _minimum_offsets_ms(motion, beats):
     """|nearest speed minimum (the evaluation's dance beats) - beat| per inner beat, ms."""
-    from training.metrics import dance_beats, joint_positions
+    from training.evaluation.metrics import dance_beats, joint_positions
 
     db = dance_beats(joint_positions(motion))
     d = db[None, :] - beats[1:-1, None]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.errors import DataError
-from mdot_live.skeleton import JOINT_INDEX as J, forward_kinematics
-from training import ik
+from mdot_live.core import rotations as R
+from mdot_live.core.errors import DataError
+from mdot_live.core.skeleton import JOINT_INDEX as J, forward_kinematics
+from training.data import ik
 
 T = 40
 
@@ -37,7 +37,7 @@ def _smooth(rng, n: int, *shape: int) -> np.ndarray:
 def model_pose(rng, n: int = T, spine_deg: float = 0.0):
     """A smooth random motion inside the IK's model: hinged knees/elbows, twist-only wrists,
     swing-only neck (the IK keeps hinge axes continuous in time, as real motion is)."""
-    from mdot_live.skeleton import rest_offsets
+    from mdot_live.core.skeleton import rest_offsets
 
     off = rest_offsets()
     rot = np.broadcast_to(np.eye(3), (n, 24, 3, 3)).copy()
@@ -139,7 +139,7 @@ def test_fit_rejects_bad_input():
 def test_canonical_lengths_reproduce_the_measurements():
     means = {"thigh": 0.48, "shin": 0.33, "foot": 0.17, "upper_arm": 0.3, "forearm": 0.25, "hip_width": 0.21,
              "shoulder_width": 0.29, "trunk": 0.45, "head": 0.18}
-    from mdot_live.skeleton import offsets_from_lengths
+    from mdot_live.core.skeleton import offsets_from_lengths
 
     off = offsets_from_lengths(ik.canonical_lengths_from_measurements(means))
     pos, _ = forward_kinematics(np.broadcast_to(np.eye(3), (1, 24, 3, 3)).copy(), offsets=off)
@@ -150,7 +150,7 @@ def test_canonical_lengths_reproduce_the_measurements():
 
 
 def test_real_sequence_fit(dance_dataset):
-    from training.dataset import load_sequence
+    from training.data.dataset import load_sequence
 
     seq = load_sequence(dance_dataset / "DANCE_W_22")
     fit = ik.fit_points(seq.points_cm[:250], name=seq.name)
@@ -163,7 +163,7 @@ def test_real_sequence_fit(dance_dataset):
 def test_hinge_axes_stay_continuous_on_latin_legs(dance_dataset):
     """Rumba's straight and hyperextended knees once flipped the hips by half turns (49 jumps of
     more than 45 deg in one frame over these 700 frames' legs); now a handful remain."""
-    from training.dataset import load_sequence
+    from training.data.dataset import load_sequence
 
     fit = ik.fit_points(load_sequence(dance_dataset / "DANCE_R_5").points_cm[:700])
     step = np.degrees(R.geodesic(fit.rotations[1:].astype(np.float64), fit.rotations[:-1].astype(np.float64)))
@@ -172,10 +172,10 @@ def test_hinge_axes_stay_continuous_on_latin_legs(dance_dataset):
 
 
 def test_main_prints_the_lengths_of_a_dataset(tmp_path, capsys):
-    """``python -m training.ik DATA_DIR`` on two rest-pose sequences of a known skeleton prints
+    """``python -m training.data.ik DATA_DIR`` on two rest-pose sequences of a known skeleton prints
     the bone lengths that skeleton was built from."""
-    from mdot_live.skeleton import offsets_from_lengths
-    from training.dataset import write_sequence
+    from mdot_live.core.skeleton import offsets_from_lengths
+    from training.data.dataset import write_sequence
 
     means = {"thigh": 0.48, "shin": 0.33, "foot": 0.17, "upper_arm": 0.3, "forearm": 0.25, "hip_width": 0.21,
              "shoulder_width": 0.29, "trunk": 0.45, "head": 0.18}
@@ -195,8 +195,8 @@ def test_main_help_and_one_error_line(tmp_path):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "training.ik", "--help"], capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.startswith("usage: python -m training.ik [-h] data")
-    out = subprocess.run([sys.executable, "-m", "training.ik", str(tmp_path / "none")], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-m", "training.data.ik", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("usage: python -m training.data.ik [-h] data")
+    out = subprocess.run([sys.executable, "-m", "training.data.ik", str(tmp_path / "none")], capture_output=True, text=True)
     assert out.returncode == 1
-    assert out.stderr.strip() == f"python -m training.ik: error: {tmp_path / 'none'}: dataset folder not found"
+    assert out.stderr.strip() == f"python -m training.data.ik: error: {tmp_path / 'none'}: dataset folder not found"

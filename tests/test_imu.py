@@ -12,7 +12,7 @@ import pybullet as pb
 import pytest
 
 from capture_port import CapturePort
-from mdot_live.errors import BusError, ConfigError
+from mdot_live.core.errors import BusError, ConfigError
 from robot.dynamixel import DynamixelDriver, bus_time_s, imu_read_bytes, sync_write_bytes
 from robot.imu import ImuReading, decode_imu_block
 from robot.profile import load_profile
@@ -20,7 +20,9 @@ from robot.tables import OPENCR_OP3, Reg
 from sim.imu import TorsoImu, rotation_from_quat_xyzw
 from sim.protocol import crc16
 from sim.simulator import Simulator
-from sim.virtual_bus import VirtualBus, VirtualOpenCR, VirtualPortHandler, VirtualServo
+from sim.virtual_bus import VirtualBus
+from sim.serial_port import VirtualPortHandler
+from sim.devices import VirtualOpenCR, VirtualServo
 
 H = bytes.fromhex
 G = 9.80665

@@ -7,7 +7,7 @@ import ot
 import pytest
 import torch
 
-from mdot_live import rotations as R
+from mdot_live.core import rotations as R
 from training import losses as L
 
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from mdot_live.errors import DataError
-from mdot_live.motion import Motion
-from mdot_live.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
-from training import metrics as M
+from mdot_live.core.errors import DataError
+from mdot_live.core.motion import Motion
+from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
+from training.evaluation import metrics as M
 
 FPS = 25.0
 PERIOD_FRAMES = 20  # one beat every 0.8 s (75 BPM)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from mdot_live import rotations as R
-from mdot_live.model import MDOTGenerator, ModelConfig, heading_frame
+from mdot_live.core import rotations as R
+from mdot_live.dance.model import MDOTGenerator, ModelConfig, heading_frame
 
 
 # The comparisons run in float64: the residual decoder accumulates float32 rounding over frames.

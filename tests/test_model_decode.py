@@ -2,7 +2,7 @@
 
 :meth:`MDOTGenerator._decode_beat` feeds back the Gram-Schmidt-normalised 6D and builds the
 matrices once per beat; the reference below is the per-frame round trip through
-:func:`mdot_live.rotations.sixd_to_matrix` and :func:`mdot_live.rotations.matrix_to_6d` it
+:func:`mdot_live.core.rotations.sixd_to_matrix` and :func:`mdot_live.core.rotations.matrix_to_6d` it
 replaced. Outputs of ``forward`` and ``step``, and training's gradients, must agree.
 """
 
@@ -14,16 +14,16 @@ import numpy as np
 import pytest
 import torch
 
-from mdot_live import rotations as R
-from mdot_live.model import MDOTGenerator, ModelConfig, _yaw_matrix, heading_frame
-from mdot_live.skeleton import NUM_JOINTS
+from mdot_live.core import rotations as R
+from mdot_live.dance.model import MDOTGenerator, ModelConfig, yaw_matrix, heading_frame
+from mdot_live.core.skeleton import NUM_JOINTS
 
 
 def _round_trip_decode_beat(self, latent, decoder, last_rot, last_trans):
     """The decoder as first written: a matrix and back to 6D at every frame."""
     b = latent.shape[0]
     cos, sin = heading_frame(last_rot[:, 0])
-    yaw = _yaw_matrix(cos, sin)
+    yaw = yaw_matrix(cos, sin)
     origin = last_trans * last_trans.new_tensor([1.0, 0.0, 1.0])
     root_can = yaw.transpose(-1, -2) @ last_rot[:, 0]
     rot = torch.cat([root_can.unsqueeze(1), last_rot[:, 1:]], 1)
@@ -125,7 +125,7 @@ def test_training_gradients_equal_the_round_trip():
 
 
 def test_shipped_checkpoint_steps_equal_the_round_trip():
-    from mdot_live.generator import DEFAULT_CHECKPOINT, Generator
+    from mdot_live.dance.generator import DEFAULT_CHECKPOINT, Generator
 
     if not DEFAULT_CHECKPOINT.exists():
         pytest.skip("no shipped checkpoint")

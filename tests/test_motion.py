@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.errors import DataError
-from mdot_live.motion import Motion, load_npz, save_npz
+from mdot_live.core import rotations as R
+from mdot_live.core.errors import DataError
+from mdot_live.core.motion import Motion
+from mdot_live.export.npz import load_npz, save_npz
 
 
 def test_npz_round_trip(tmp_path, rng):

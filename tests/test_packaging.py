@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from mdot_live.paths import INSTALLED_CONFIGS, REPO_ROOT, find_config_dir, project_file
+from mdot_live.core.paths import INSTALLED_CONFIGS, REPO_ROOT, find_config_dir, project_file
 
 
 def test_configs_found_in_an_install_prefix(tmp_path):
@@ -25,7 +25,7 @@ def test_configs_found_in_an_install_prefix(tmp_path):
 
 
 def test_project_file_maps_configs_paths():
-    from mdot_live.paths import CONFIG_DIR
+    from mdot_live.core.paths import CONFIG_DIR
 
     assert project_file("configs/split.yaml") == CONFIG_DIR / "split.yaml"
     assert project_file("/abs/split.yaml") == Path("/abs/split.yaml")

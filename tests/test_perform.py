@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from mdot_live import generator as generator_module
+from mdot_live.dance import generator as generator_module
 from mdot_live.cli import main
-from mdot_live.motion import load_npz
-from mdot_live.synth import synth_music
+from mdot_live.export.npz import load_npz
+from mdot_live.audio.synth import synth_music
 from test_audio_in import fake_sounddevice
 from test_stream import FakeGenerator
 
@@ -129,7 +129,7 @@ def test_perform_with_the_shipped_checkpoint_drives_the_simulator(song, tmp_path
 
 def _record_process_sinks(monkeypatch) -> list:
     """A list that collects every ProcessSink the command makes."""
-    from mdot_live import process_sink
+    from mdot_live.live import process_sink
 
     made = []
     real = process_sink.ProcessSink.__init__
@@ -189,9 +189,9 @@ def test_perform_names_the_robot_process_when_its_port_fails(fake_generator, cap
 
 
 def test_clock_priority_real_time_by_default_where_allowed_and_said_when_not(monkeypatch, capsys):
-    from mdot_live import control_loop
+    from mdot_live.live import control_loop
     from mdot_live.commands.perform import choose_priority
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     monkeypatch.setattr(control_loop, "realtime_refusal", lambda p: None)
     assert choose_priority(None, realtime=True) == control_loop.DEFAULT_REALTIME_PRIORITY
@@ -212,8 +212,8 @@ def test_clock_priority_real_time_by_default_where_allowed_and_said_when_not(mon
 
 
 def test_the_clocks_run_one_real_time_priority_above_the_control_thread():
-    from mdot_live.control_loop import ControlLoop, clock_priority
-    from mdot_live.scheduler import Scheduler
+    from mdot_live.live.control_loop import ControlLoop, clock_priority
+    from mdot_live.live.scheduler import Scheduler
 
     assert clock_priority(None) is None and clock_priority(50) == 51 and clock_priority(99) == 99
 
@@ -234,7 +234,7 @@ def test_the_clocks_run_one_real_time_priority_above_the_control_thread():
 def test_realtime_refusal_tries_on_a_thread_of_its_own():
     import os
 
-    from mdot_live.control_loop import realtime_refusal
+    from mdot_live.live.control_loop import realtime_refusal
 
     assert "Invalid argument" in realtime_refusal(0)  # SCHED_FIFO has no priority 0
     before = os.sched_getscheduler(0)

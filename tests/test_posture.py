@@ -1,13 +1,13 @@
-"""Keeping generated beats upright and near the floor (mdot_live.posture) and its use in Generator."""
+"""Keeping generated beats upright and near the floor (mdot_live.dance.posture) and its use in Generator."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.posture import StylePosture, foot_height_m, root_tilt_deg, stabilise_beat
-from mdot_live.skeleton import rest_offsets
+from mdot_live.core import rotations as R
+from mdot_live.dance.posture import StylePosture, foot_height_m, root_tilt_deg, stabilise_beat
+from mdot_live.core.skeleton import rest_offsets
 
 K = 10
 
@@ -57,8 +57,8 @@ def test_generator_keeps_a_long_dance_upright_and_off_the_ceiling(tmp_path):
     """A deliberately unstable random model drifts away; with the posture facts it stays in range."""
     import torch
 
-    from mdot_live.checkpoint import checkpoint_from_model, save_checkpoint
-    from mdot_live.generator import Generator
+    from mdot_live.dance.checkpoint import checkpoint_from_model, save_checkpoint
+    from mdot_live.dance.generator import Generator
     from test_checkpoint import small_checkpoint
 
     ckpt, model = small_checkpoint(seed=3)

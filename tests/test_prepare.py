@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.features import FeatureConfig, beat_features
-from mdot_live.skeleton import JOINT_INDEX as J
-from training import ik
-from training.dataset import write_sequence
-from training.prepare import load_prepared, prepare_dataset
-from training.segments import beat_segments
+from mdot_live.core import rotations as R
+from mdot_live.audio.features import FeatureConfig, beat_features
+from mdot_live.core.skeleton import JOINT_INDEX as J
+from training.data import ik
+from training.data.dataset import write_sequence
+from training.data.prepare import load_prepared, prepare_dataset
+from training.data.segments import beat_segments
 
 FPS = 25.0
 
@@ -136,7 +136,7 @@ def test_load_prepared_and_beat_segments(small_dataset, tmp_path):
 
 
 def test_load_prepared_errors(tmp_path):
-    from mdot_live.errors import DataError
+    from mdot_live.core.errors import DataError
 
     with pytest.raises(DataError, match="no prepared sequences"):
         load_prepared(tmp_path)

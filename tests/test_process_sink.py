@@ -14,8 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from mdot_live.errors import BusError, MdotError
-from mdot_live.process_sink import ProcessSink
+from mdot_live.core.errors import BusError, MdotError
+from mdot_live.live.process_sink import ProcessSink
 
 ROT = np.eye(3, dtype=np.float32)[None].repeat(24, 0)
 TRANS = np.array([0.0, 0.9, 0.0], np.float32)
@@ -113,7 +113,7 @@ def test_stop_signals_are_the_parents_and_close_still_closes_the_child(tmp_path,
 def test_the_simulator_runs_in_its_own_process_and_records_its_video(tmp_path):
     """The real pybullet simulator behind the process sink; its video file is finished on close."""
     pytest.importorskip("pybullet")
-    from mdot_live.sinks import open_sim_process
+    from mdot_live.commands._sinks import open_sim_process
 
     video = tmp_path / "sim.gif"
     sink = open_sim_process(video_path=video, rate_hz=50.0)
@@ -179,8 +179,8 @@ def test_a_live_process_stall_shorter_than_the_lead_costs_no_tick(tmp_path):
     """The control thread stalls 120 ms once (more than one 50 ms period late for the next tick);
     the poses queued 150 ms ahead still leave the clocked sink's process on time, while the thread's
     own record shows the stall."""
-    from mdot_live.control_loop import ControlLoop
-    from mdot_live.scheduler import Scheduler
+    from mdot_live.live.control_loop import ControlLoop
+    from mdot_live.live.scheduler import Scheduler
 
     class StallingScheduler(Scheduler):
         calls = 0
@@ -227,8 +227,8 @@ def test_a_clocked_sinks_error_and_its_clocks_death_reach_the_parent(tmp_path):
 
 
 def test_ticks_after_the_control_loop_stopped_are_not_dry(tmp_path):
-    from mdot_live.control_loop import ControlLoop
-    from mdot_live.scheduler import Scheduler
+    from mdot_live.live.control_loop import ControlLoop
+    from mdot_live.live.scheduler import Scheduler
 
     sink = ProcessSink(ClockLogSink, {"log": str(tmp_path / "log")}, name="clocked sink", clocked=True)
     with sink:
@@ -273,7 +273,7 @@ def run_fake_clock(queue_at, *, period=0.02, close_at, slots=16):
     time), counters, misses)."""
     from collections import deque
 
-    from mdot_live.clock_process import CLOCK, CLOSING, FIRST, LAST, N_COUNTERS, run_clock
+    from mdot_live.live.clock import CLOCK, CLOSING, FIRST, LAST, N_COUNTERS, run_clock
 
     poses = np.zeros((slots, 24 * 9 + 3), np.float32)
     tags = np.full(slots, -1, np.int64)
@@ -306,7 +306,7 @@ def run_fake_clock(queue_at, *, period=0.02, close_at, slots=16):
 
 
 def test_a_pose_queued_after_its_deadline_but_within_the_period_is_handed_over_late_not_dropped():
-    from mdot_live.clock_process import DRY, DUE, LATE, SENT, TARDY
+    from mdot_live.live.clock import DRY, DUE, LATE, SENT, TARDY
 
     period = 0.02
     queue_at = {k: 0.0 for k in range(5)}
@@ -321,7 +321,7 @@ def test_a_pose_queued_after_its_deadline_but_within_the_period_is_handed_over_l
 
 
 def test_a_pose_not_queued_within_the_period_is_dry_and_the_clock_keeps_its_deadlines():
-    from mdot_live.clock_process import DRY, DUE, SENT, TARDY
+    from mdot_live.live.clock import DRY, DUE, SENT, TARDY
 
     period = 0.02
     queue_at = {k: 0.0 for k in range(5)}
@@ -335,7 +335,7 @@ def test_a_pose_not_queued_within_the_period_is_dry_and_the_clock_keeps_its_dead
 
 
 def test_the_clock_stops_waiting_for_a_pose_when_the_parent_closes():
-    from mdot_live.clock_process import DRY, SENT
+    from mdot_live.live.clock import DRY, SENT
 
     period = 0.02
     sent, state, misses = run_fake_clock({k: 0.0 for k in range(3)}, period=period, close_at=3 * period + 0.005)
@@ -360,8 +360,8 @@ def queued_by_a_stalling_live_process(lead_s, period, n, stall_at_s, stall_s):
     (None, 0.0900, True, False),   # past the default lead, within its period of grace: late, not lost
 ])
 def test_the_queue_lead_decides_which_live_process_stalls_a_servo_sees(lead_s, stall_s, tardy, dry):
-    from mdot_live.clock_process import DRY, LATE, SENT, TARDY
-    from mdot_live.stream import PerformanceConfig
+    from mdot_live.live.clock import DRY, LATE, SENT, TARDY
+    from mdot_live.live.performance import PerformanceConfig
 
     period, n = 0.02, 20
     lead = PerformanceConfig().queue_lead_s if lead_s is None else lead_s

@@ -7,12 +7,12 @@ import re
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.bvh import save_bvh
-from mdot_live.errors import MdotError
-from mdot_live.motion import Motion
-from mdot_live.render import project, render_motions, render_strip
-from mdot_live.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
+from mdot_live.core import rotations as R
+from mdot_live.export.bvh import save_bvh
+from mdot_live.core.errors import MdotError
+from mdot_live.core.motion import Motion
+from mdot_live.export.video import project, render_motions, render_strip
+from mdot_live.core.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
 
 
 def _motion(rng, n=12, fps=25.0):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mdot_live import rotations as R
-from training.retime import fit_warp, resample_motion_at
+from mdot_live.core import rotations as R
+from training.data.retime import fit_warp, resample_motion_at
 
 
 def _matched(times, beats, tol=2 / 25):

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
+from mdot_live.core import rotations as R
 from sim.play import random_dance
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))

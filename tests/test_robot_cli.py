@@ -10,7 +10,8 @@ import pytest
 from mdot_live.cli import main
 from robot.profile import load_profile
 from robot.tables import Reg
-from sim.virtual_bus import PtyBusServer, VirtualBus
+from sim.virtual_bus import VirtualBus
+from sim.serial_port import PtyBusServer
 
 PROFILES = Path(__file__).resolve().parents[1] / "configs" / "robots"
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.motion import Motion
-from mdot_live.skeleton import JOINT_INDEX as J
+from mdot_live.core import rotations as R
+from mdot_live.core.motion import Motion
+from mdot_live.core.skeleton import JOINT_INDEX as J
 from robot.balance import ComPlanner
 from robot.kinematics import convex_hull_2d, inside_margin_m
 from robot.steps import foot_contacts, lift_offs, step_f_measure

@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mdot_live.errors import BusError
+from mdot_live.core.errors import BusError
 from robot.dynamixel import DynamixelDriver, bus_time_s, sync_write_bytes
 from robot.profile import load_profile
 from robot.tables import HW_OVERHEATING, P1_OVERLOAD, Reg
-from sim.virtual_bus import VirtualBus, VirtualPortHandler, VirtualServo
+from sim.virtual_bus import VirtualBus
+from sim.serial_port import VirtualPortHandler
+from sim.devices import VirtualServo
 
 
 class Clock:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mdot_live.errors import ConfigError
+from mdot_live.core.errors import ConfigError
 from robot.profile import calibration_path_for, load_profile, save_calibration
 from robot.tables import AX_12A, MODELS, XM430_W350, Reg
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mdot_live import rotations as R
+from mdot_live.core import rotations as R
 from robot.kinematics import RobotKinematics, leg_ik, rot_x, rot_y
 from robot.profile import load_profile
 from robot.retarget import BASE_KNEE_RAD, Retargeter, direction_errors_deg
@@ -19,7 +19,7 @@ AX = load_profile("bioloid_ax12")
 
 
 def _pose(**aa):
-    from mdot_live.skeleton import JOINT_INDEX
+    from mdot_live.core.skeleton import JOINT_INDEX
 
     rot = np.tile(np.eye(3), (24, 1, 1))
     for name, v in aa.items():

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mdot_live import rotations as R
+from mdot_live.core import rotations as R
 
 finite = st.floats(-4.0, 4.0, allow_nan=False, width=64)
 axis_angles = arrays(np.float64, (8, 3), elements=finite)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mdot_live import rotations as R
-from mdot_live.motion import Motion
-from mdot_live.scheduler import POSES_PER_BEAT, Scheduler, idle_pose
-from mdot_live.skeleton import JOINT_INDEX
-from training.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
+from mdot_live.core import rotations as R
+from mdot_live.core.motion import Motion
+from mdot_live.live.scheduler import POSES_PER_BEAT, Scheduler, idle_pose
+from mdot_live.core.skeleton import JOINT_INDEX
+from training.evaluation.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
 
 RATE_HZ = 50.0
 

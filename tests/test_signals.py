@@ -96,7 +96,7 @@ def _lines_until(proc: subprocess.Popen, needle: str) -> bool:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("moment", ["start-up", "opening", "dancing"])
 def test_perform_on_the_simulator_stops_promptly_and_keeps_its_recording(moment, signum, tmp_path):
-    from mdot_live.motion import load_npz
+    from mdot_live.export.npz import load_npz
 
     record = tmp_path / "rec" / "perf.npz"
     proc = _mdot("perform", "--input", "demo", "--duration-s", "20", "--output", "sim", "--record", str(record),
@@ -135,7 +135,8 @@ def test_perform_on_the_simulator_stops_promptly_and_keeps_its_recording(moment,
 def op3_bus():
     """The op3's servos at rest on a pty, served (and inspectable) in this process."""
     from robot.profile import load_profile
-    from sim.virtual_bus import PtyBusServer, VirtualBus
+    from sim.virtual_bus import VirtualBus
+    from sim.serial_port import PtyBusServer
 
     profile = load_profile("op3")
     bus = VirtualBus.from_profile(profile, angles_rad=profile.rest_pose_rad(), realtime=True)
@@ -179,10 +180,10 @@ def test_robot_pose_eases_back_to_rest_and_lets_go_on_a_stop(moment, signum, op3
 def test_a_stop_whose_interrupt_was_lost_still_ends_start_up(monkeypatch, tmp_path, capsys):
     """A signal whose KeyboardInterrupt a C callback swallowed (as llvmlite's did during start-up)
     leaves the stop event set: start-up checks it, and no show starts."""
-    from mdot_live import shutdown
+    from mdot_live.core import shutdown
     from mdot_live.cli import main
-    from mdot_live.generator import Generator
-    from mdot_live.stream import Performance
+    from mdot_live.dance.generator import Generator
+    from mdot_live.live.performance import Performance
 
     load = Generator.load.__func__
     monkeypatch.setattr(Generator, "load", classmethod(lambda cls, *a, **k: (load(cls, *a, **k),
@@ -196,10 +197,10 @@ def test_a_stop_whose_interrupt_was_lost_still_ends_start_up(monkeypatch, tmp_pa
 
 def test_a_stop_whose_interrupt_was_lost_still_ends_the_show(monkeypatch, tmp_path, capsys):
     """Mid-show, the event is checked after every block: the show ends there and keeps its recording."""
-    from mdot_live import shutdown
+    from mdot_live.core import shutdown
     from mdot_live.cli import main
-    from mdot_live.motion import load_npz
-    from mdot_live.stream import Performance
+    from mdot_live.export.npz import load_npz
+    from mdot_live.live.performance import Performance
 
     process, blocks = Performance._process, []
 

@@ -10,7 +10,9 @@ from hypothesis import strategies as st
 from robot.dynamixel import DynamixelDriver
 from robot.profile import load_profile
 from sim.protocol import encode_v1, encode_v2
-from sim.virtual_bus import FaultPlan, VirtualBus, VirtualPortHandler, VirtualServo
+from sim.virtual_bus import FaultPlan, VirtualBus
+from sim.serial_port import VirtualPortHandler
+from sim.devices import VirtualServo
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from mdot_live.cli import main
-from mdot_live.errors import BusError, DataError
-from mdot_live.motion import save_npz
+from mdot_live.core.errors import BusError, DataError
+from mdot_live.export.npz import save_npz
 from robot.profile import load_profile
 from robot.tables import HW_OVERLOAD, Reg
 from sim.play import load_dance, play, resample, synthetic_dance

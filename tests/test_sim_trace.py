@@ -9,8 +9,8 @@ import pybullet as pb
 import pytest
 
 from mdot_live.cli import main
-from mdot_live.errors import ConfigError
-from mdot_live.motion import save_npz
+from mdot_live.core.errors import ConfigError
+from mdot_live.export.npz import save_npz
 from robot.profile import load_profile
 from sim.play import play, synthetic_dance
 from sim.simulator import Simulator

@@ -10,8 +10,8 @@ import pytest
 import soundfile as sf
 
 from mdot_live.cli import main
-from mdot_live.motion import Motion
-from mdot_live.sinks import render_recording
+from mdot_live.core.motion import Motion
+from mdot_live.commands._sinks import render_recording
 from robot.profile import load_profile
 from sim.play import play, synthetic_dance
 from sim.trace import load_trace

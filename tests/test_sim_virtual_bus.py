@@ -9,7 +9,9 @@ from robot.tables import (
     HW_OVERLOAD, P1_ANGLE, P1_OVERLOAD, P2_ACCESS, P2_ALERT, P2_DATA_LIMIT, P2_DATA_RANGE, P2_INSTRUCTION, Reg,
 )
 from sim.protocol import encode_v2
-from sim.virtual_bus import FaultPlan, PtyBusServer, VirtualBus, VirtualPortHandler, VirtualServo
+from sim.virtual_bus import FaultPlan, VirtualBus
+from sim.serial_port import PtyBusServer, VirtualPortHandler
+from sim.devices import VirtualServo
 
 OK = sdk.COMM_SUCCESS
 

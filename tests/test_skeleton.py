@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mdot_live import rotations as R
-from mdot_live import skeleton as S
+from mdot_live.core import rotations as R
+from mdot_live.core import skeleton as S
 
 
 def test_tree_is_smpl():

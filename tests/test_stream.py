@@ -11,18 +11,18 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from mdot_live import rotations as R
-from mdot_live.audio_in import ArraySource, file_source
-from mdot_live.beats import OnlineBeatTracker
-from mdot_live.control_loop import ControlLoop
-from mdot_live.errors import ConfigError
-from mdot_live.features import FeatureConfig
-from mdot_live.motion import load_npz
-from mdot_live.scheduler import Scheduler
-from mdot_live.sinks import Recorder
-from mdot_live.skeleton import JOINT_INDEX
-from mdot_live.stream import FeatureHistory, Performance, PerformanceConfig
-from mdot_live.synth import synth_music
+from mdot_live.core import rotations as R
+from mdot_live.audio.sources import ArraySource, file_source
+from mdot_live.beats.tracker import OnlineBeatTracker
+from mdot_live.live.control_loop import ControlLoop
+from mdot_live.core.errors import ConfigError
+from mdot_live.audio.features import FeatureConfig
+from mdot_live.export.npz import load_npz
+from mdot_live.live.scheduler import Scheduler
+from mdot_live.live.recorder import Recorder
+from mdot_live.core.skeleton import JOINT_INDEX
+from mdot_live.live.performance import FeatureHistory, Performance, PerformanceConfig
+from mdot_live.audio.synth import synth_music
 
 SR = 24000
 RATE_HZ = 50.0
@@ -260,7 +260,7 @@ def test_beat_lock_can_be_switched_off():
 
 
 def test_unknown_style_is_refused():
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="salsa"):
         Performance(ArraySource(np.zeros(SR, np.float32), sr=SR, fast=True), FakeGenerator(), [],
@@ -296,7 +296,7 @@ def test_each_beat_reaches_the_scheduler_ahead_of_playback_and_moves_the_poses_a
 def test_the_dance_is_timed_by_the_beat_grid_and_the_trackers_own_beats_are_kept(rng):
     """Jittered announcements: the model, the scheduler and the record get the grid's steadier
     beats (``time_s``), the record also the tracker's (``tracked_s``); ``beat_grid=0`` is the tracker."""
-    from mdot_live.beats import BeatEvent
+    from mdot_live.beats.tracker import BeatEvent
 
     jitter = rng.uniform(-0.03, 0.03, 100)
 
@@ -336,7 +336,7 @@ def test_the_dance_is_timed_by_the_beat_grid_and_the_trackers_own_beats_are_kept
 
 
 def test_poses_cannot_be_queued_further_ahead_than_the_beats_are_announced():
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="queue_lead_s 0.12 s.*lead_s 0.12 s"):
         PerformanceConfig(queue_lead_s=0.12, lead_s=0.12)
@@ -367,7 +367,7 @@ def test_control_loop_emits_every_tick_up_to_a_time_and_marks_beats():
 
 
 def test_the_first_ticks_are_timed_from_the_control_threads_start():
-    from mdot_live.control_loop import wake_delay_s
+    from mdot_live.live.control_loop import wake_delay_s
 
     # Due 10 ms after the thread started, 80 ms lead: its time to compute came before the thread did.
     assert wake_delay_s(now_s=1.001, due_s=1.010, lead_s=0.08, started_s=1.0) == pytest.approx(0.001)
@@ -390,7 +390,7 @@ def test_feature_history_keeps_the_latest_frames_with_their_index(rng):
 def test_background_sink_sends_the_newest_pose_and_reraises_errors():
     import threading
 
-    from mdot_live.sinks import BackgroundSink
+    from mdot_live.live.sinks import BackgroundSink
 
     gate = threading.Event()
 
@@ -423,8 +423,8 @@ def test_the_status_line_shows_the_latest_beat_whose_pose_has_left():
     import io
     import types
 
-    from mdot_live.sinks import StatusLine
-    from mdot_live.stream import Performance
+    from mdot_live.live.status import StatusLine
+    from mdot_live.live.performance import Performance
 
     out = io.StringIO()
     beats = [types.SimpleNamespace(index=i, time_s=0.5 * i) for i in range(3)]

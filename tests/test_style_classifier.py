@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from mdot_live.errors import CheckpointError
-from training.style_classifier import DEFAULT_PATH, load_style_classifier
+from mdot_live.core.errors import CheckpointError
+from training.evaluation.style_classifier import DEFAULT_PATH, load_style_classifier
 
 
 @pytest.mark.parametrize("cut", ["half", "garbage", "empty"])

@@ -7,7 +7,7 @@ import mir_eval
 import numpy as np
 import pytest
 
-from mdot_live.synth import beat_grid, click_track, synth_music
+from mdot_live.audio.synth import beat_grid, click_track, synth_music
 
 
 def test_beat_grid_constant_and_tempo_map():

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from mdot_live.checkpoint import load_checkpoint
-from mdot_live.errors import CheckpointError, ConfigError
-from mdot_live.generator import Generator
+from mdot_live.dance.checkpoint import load_checkpoint
+from mdot_live.core.errors import CheckpointError, ConfigError
+from mdot_live.dance.generator import Generator
 from training import losses as L
-from training.train import (TrainConfig, Trainer, build_window_data, load_train_config, train, window_batch)
+from training.trainer import Trainer, train
+from training.windows import build_window_data, window_batch
+from training.config import TrainConfig, load_train_config
 
 from synthetic_beats import synthetic_segments
 
@@ -109,8 +111,8 @@ def test_resume_continues_exactly(tmp_path, replay):
 
 
 def test_seed_replay_starts_windows_from_generated_end_poses():
-    from mdot_live.model import heading_frame
-    from training.train import REPLAY_PER_STYLE
+    from mdot_live.dance.model import heading_frame
+    from training.trainer import REPLAY_PER_STYLE
 
     data = build_window_data(_segments(), beats_per_sample=2, context_beats=3)
     trainer = Trainer(TrainConfig(batch_size=8, beats_per_sample=2, context_beats=3, n_gen=3, seed_replay=1.0,
@@ -153,10 +155,10 @@ def test_checkpoint_runs_in_the_generator(tmp_path):
 
 
 def test_export_stores_style_stats_and_stamp_adds_them_to_older_checkpoints(tmp_path):
-    from mdot_live.checkpoint import save_checkpoint
-    from mdot_live.posture import foot_height_m, root_tilt_deg
+    from mdot_live.dance.checkpoint import save_checkpoint
+    from mdot_live.dance.posture import foot_height_m, root_tilt_deg
     from training.stamp import stamp_checkpoint
-    from training.train import style_stats
+    from training.windows import style_stats
 
     segs = _segments()
     final = train(tiny_config(tmp_path, epochs=1), segments=segs, progress=False)
@@ -218,7 +220,7 @@ def test_config_by_name():
                                                ("mdot_v11_replay25", 50, 128), ("mdot_v11_replay50", 50, 128),
                                                ("mdot_v14_gw100_replay", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
-    from mdot_live.paths import CONFIG_DIR
+    from mdot_live.core.paths import CONFIG_DIR
 
     cfg = load_train_config(CONFIG_DIR / "train" / f"{name}.yaml")
     assert cfg.batch_size == batch and cfg.epochs == epochs

@@ -14,9 +14,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from mdot_live import rotations as R
-from mdot_live.skeleton import NUM_JOINTS
-from training.style_classifier import skeleton_adjacency
+from mdot_live.core import rotations as R
+from mdot_live.core.skeleton import NUM_JOINTS
+from training.evaluation.style_classifier import skeleton_adjacency
 
 __all__ = ["dance_features", "l2_loss", "DanceCritic", "PairCritic", "gradient_penalty"]
 

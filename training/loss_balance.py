@@ -21,7 +21,7 @@ import torch
 def gradient_balance(trainer, *, batches: int = 3, epoch: int = 0) -> list[dict[str, float]]:
     """Per batch: OT and GW values and the norms of their generator gradients (GW at weight 1).
 
-    ``trainer`` is a :class:`training.train.Trainer` of an MDOT-Net run (with GW). Nothing is
+    ``trainer`` is a :class:`training.trainer.Trainer` of an MDOT-Net run (with GW). Nothing is
     updated: the optimiser step is skipped, and the config's ``gw_weight`` is restored afterwards.
     """
     if not trainer.cfg.uses_gw:
@@ -66,9 +66,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batches", type=int, default=3)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    from mdot_live.commands._checks import check_number
-    from mdot_live.errors import CheckpointError
-    from training.train import Trainer, build_window_data, load_segments, load_train_config
+    from mdot_live.core.checks import check_number
+    from mdot_live.core.errors import CheckpointError
+    from training.trainer import Trainer
+    from training.windows import build_window_data, load_segments
+    from training.config import load_train_config
 
     check_number(args.batches, "--batches", low=1, high=10**6, integer=True)
     if not Path(args.checkpoint).is_file():  # named before the data is read
@@ -89,6 +91,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from mdot_live.cli import run_tool
+    from mdot_live.core.entry import run_tool
 
     raise SystemExit(run_tool(main, "python -m training.loss_balance"))

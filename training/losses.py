@@ -138,7 +138,7 @@ def rotation_cost_matrix(rot_a: torch.Tensor, rot_b: torch.Tensor, *, method: st
         ``"trace"`` (default): arccos of the traces, one matmul forward and two backward, with a
         gradient bounded near :math:`\theta = \pi`. ``"atan2"``: :math:`\operatorname{atan2}
         (\|\operatorname{vee}(M - M^T)\|, \operatorname{Tr} M - 1)`, four matmuls, exact near 0
-        and :math:`\pi`. ``"direct"``: the pairwise geodesic of :mod:`mdot_live.rotations`
+        and :math:`\pi`. ``"direct"``: the pairwise geodesic of :mod:`mdot_live.core.rotations`
         (memory ``m n T J``; the reference for tests).
 
     Returns
@@ -162,7 +162,7 @@ def rotation_cost_matrix(rot_a: torch.Tensor, rot_b: torch.Tensor, *, method: st
         theta = torch.atan2(sin, cos)
         return (theta * theta).sum(0)
     if method == "direct":
-        from mdot_live.rotations import geodesic
+        from mdot_live.core.rotations import geodesic
 
         m, n = rot_a.shape[0], rot_b.shape[0]
         a = rot_a.reshape(m, 1, -1, 3, 3)

@@ -1,7 +1,7 @@
 """Add the training-data facts newer code reads to a checkpoint written before they were stored.
 
 Checkpoints from before ``metadata["style_stats"]`` existed (beat-level hint, floor height and
-posture limit per style, :func:`training.train.style_stats`) get it computed from the same training
+posture limit per style, :func:`training.windows.style_stats`) get it computed from the same training
 split of the prepared cache, exactly as training now stores it. Weights are untouched.
 
 ``python -m training.stamp CKPT [CKPT ...] --config configs/train/mdot_v3.yaml --cache DIR``
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mdot_live.checkpoint import load_checkpoint, save_checkpoint
+from mdot_live.dance.checkpoint import load_checkpoint, save_checkpoint
 
 __all__ = ["stamp_checkpoint"]
 
@@ -28,8 +28,9 @@ def stamp_checkpoint(path: str | Path, stats: dict[str, dict[str, float]]) -> bo
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mdot_live.errors import CheckpointError
-    from training.train import build_window_data, load_segments, load_train_config, style_stats
+    from mdot_live.core.errors import CheckpointError
+    from training.windows import build_window_data, load_segments, style_stats
+    from training.config import load_train_config
 
     parser = argparse.ArgumentParser(prog="python -m training.stamp", description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoints", nargs="+", type=Path)
@@ -51,6 +52,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from mdot_live.cli import run_tool
+    from mdot_live.core.entry import run_tool
 
     raise SystemExit(run_tool(main, "python -m training.stamp"))

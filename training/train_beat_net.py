@@ -2,7 +2,7 @@
 
 Data: the beat-annotated GTZAN excerpts (``../shared/beat_dataset/gtzan_dev``, human labels), the
 dance songs (``../shared/dance_dataset``, librosa's offline beats as labels) and synthesised drum
-loops (:mod:`mdot_live.synth`, exact labels), plus silence and noise with no beats.
+loops (:mod:`mdot_live.audio.synth`, exact labels), plus silence and noise with no beats.
 
 Honest evaluation: the GTZAN excerpts are split into two folds (two excerpts per genre each).
 ``--folds`` trains one network per fold on everything except that fold; the benchmark scores
@@ -39,11 +39,12 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT / "traini
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from mdot_live.beats import INPUT_RECIPES, whole_file_inputs  # noqa: E402
-from mdot_live.features import FeatureConfig, extract_features, load_audio, offline_beats  # noqa: E402
-from mdot_live.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
-from mdot_live.synth import beat_grid, click_track, synth_music  # noqa: E402
-from training.dataset import danced_span_s  # noqa: E402
+from mdot_live.beats.activation import INPUT_RECIPES, whole_file_inputs  # noqa: E402
+from mdot_live.audio.features import FeatureConfig, extract_features, load_audio  # noqa: E402
+from mdot_live.beats.offline import offline_beats
+from mdot_live.core.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
+from mdot_live.audio.synth import beat_grid, click_track, synth_music  # noqa: E402
+from training.data.dataset import danced_span_s  # noqa: E402
 
 N_FOLDS = 2
 
@@ -193,15 +194,15 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[flo
 def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: bool = True) -> None:
     """Bring dance songs that librosa tracked at twice (or half) their style's tempo to that level.
 
-    As data preparation does for the generator (``mdot_live.beat_level.fix_beat_level``): per style,
+    As data preparation does for the generator (``mdot_live.beats.level.fix_beat_level``): per style,
     the median over its songs of the median beat interval in the danced span is the reference; librosa counts several
     waltzes at eighth notes, and training on those labels taught the network eighth-note beats in
     some waltzes and quarter notes in the others. Intervals are measured in each item's danced
     span ``span_s`` (seconds), as preparation does. A song tracked at another ratio (e.g. 3:4) is
     marked ``source = "dance_off_level"`` and not trained on. Changes the items in place.
     """
-    from training.dataset import style_of
-    from mdot_live.beat_level import fix_beat_level
+    from training.data.dataset import style_of
+    from mdot_live.beats.level import fix_beat_level
 
     span = {it["name"]: it["span_s"] for it in items}
     ibi = {}
@@ -267,7 +268,7 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
           crop: int = 500, batch: int = 16, verbose: bool = True) -> dict:
     """Train on ``items``; return the weight dict that :class:`BeatActivationNet` loads.
 
-    ``inputs`` is the input recipe (:data:`mdot_live.beats.INPUT_RECIPES`), ``peak_lr`` the
+    ``inputs`` is the input recipe (:data:`mdot_live.beats.activation.INPUT_RECIPES`), ``peak_lr`` the
     one-cycle schedule's peak learning rate, ``source_weights`` the share of each source in a
     batch (default :data:`SOURCE_WEIGHTS`; a source without items is skipped).
     """
@@ -335,14 +336,14 @@ def train(items: list[dict], config: FeatureConfig, *, steps: int, hidden: int, 
 
 def net_name(seed: int, tag: str = "") -> str:
     """File name of the network of recipe ``tag`` trained on all the data with ``seed``."""
-    from mdot_live.beats import beat_net_file_name
+    from mdot_live.beats.activation import beat_net_file_name
 
     return beat_net_file_name(seed, tag)
 
 
 def fold_net_name(fold: int, seed: int, tag: str = "") -> str:
     """File name of the network of recipe ``tag`` trained without GTZAN fold ``fold``, with ``seed``."""
-    from mdot_live.beats import beat_net_file_name
+    from mdot_live.beats.activation import beat_net_file_name
 
     return beat_net_file_name(seed, tag, fold)
 

@@ -29,13 +29,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from mdot_live.beats import OnlineBeatTracker, madmom_online_beats, style_tracker_settings
-    from mdot_live.errors import ConfigError
-    from mdot_live.features import FeatureConfig, load_audio
+    from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.beats.madmom import madmom_online_beats
+    from mdot_live.beats.style import style_tracker_settings
+    from mdot_live.core.errors import ConfigError
+    from mdot_live.audio.features import FeatureConfig, load_audio
 
-    from mdot_live.commands._checks import check_number, check_output
-    from mdot_live.errors import DataError
-    from mdot_live.generator import MIN_MUSIC_BEATS
+    from mdot_live.core.checks import check_number, check_output
+    from mdot_live.core.errors import DataError
+    from mdot_live.beats.tracker import MIN_MUSIC_BEATS
 
     check_number(args.block, "--block", low=1, high=2**20, integer=True)
     if args.out is not None:

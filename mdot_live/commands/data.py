@@ -34,8 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _data_dir(path: Path | None) -> Path:
-    from mdot_live.errors import DataError
-    from mdot_live.paths import shared_dance_dataset
+    from mdot_live.core.errors import DataError
+    from mdot_live.core.paths import shared_dance_dataset
 
     if path is not None:
         return path
@@ -47,7 +47,7 @@ def _data_dir(path: Path | None) -> Path:
 
 
 def _download(args: argparse.Namespace) -> int:
-    from training.download import DEFAULT_URL, download_dataset
+    from training.data.download import DEFAULT_URL, download_dataset
 
     root = download_dataset(args.dest, url=args.url or DEFAULT_URL)
     print(f"dataset unpacked in {root}")
@@ -57,8 +57,8 @@ def _download(args: argparse.Namespace) -> int:
 def _prepare(args: argparse.Namespace) -> int:
     import torch
 
-    from mdot_live.commands._checks import check_number
-    from training.prepare import prepare_dataset
+    from mdot_live.core.checks import check_number
+    from training.data.prepare import prepare_dataset
 
     check_number(args.jobs, "--jobs", low=1, high=1024, integer=True)
     torch.set_num_threads(1)
@@ -80,8 +80,8 @@ def _prepare(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from mdot_live.commands._checks import check_number, check_output
-    from mdot_live.render import show_sequence
+    from mdot_live.core.checks import check_number, check_output
+    from training.data.show import show_sequence
 
     check_number(args.seconds, "--seconds", low=0.0, low_open=True)
     check_number(args.fps, "--fps", low=0.0, high=240.0, low_open=True)

@@ -28,7 +28,7 @@ def device_table(sd) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mdot_live.audio_in import import_sounddevice
+    from mdot_live.audio.sources import import_sounddevice
 
     sd = import_sounddevice()
     lines = device_table(sd)

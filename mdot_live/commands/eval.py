@@ -69,7 +69,7 @@ def _untrained(gen):
     """The same generator with freshly initialised weights (seed 0): a control for beat metrics."""
     import torch
 
-    from mdot_live.model import MDOTGenerator
+    from mdot_live.dance.model import MDOTGenerator
 
     torch.manual_seed(0)
     fresh = MDOTGenerator(gen.config)
@@ -86,12 +86,12 @@ def run(args: argparse.Namespace) -> int:
     import torch
     from threadpoolctl import threadpool_limits
 
-    from mdot_live.errors import DataError
-    from mdot_live.generator import Generator
-    from training import evaluate as E
-    from training.style_classifier import load_style_classifier
+    from mdot_live.core.errors import DataError
+    from mdot_live.dance.generator import Generator
+    from training import evaluation as E
+    from training.evaluation.style_classifier import load_style_classifier
 
-    from mdot_live.commands._checks import check_number, check_output
+    from mdot_live.core.checks import check_number, check_output
 
     for option in ("seeds", "trials", "fid_trials", "fid_clips", "music_max"):
         check_number(getattr(args, option), "--" + option.replace("_", "-"), low=1, high=10**6, integer=True)

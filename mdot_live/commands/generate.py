@@ -30,20 +30,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
-    from mdot_live import shutdown
-    from mdot_live.commands._checks import check_output, check_seed
+    from mdot_live.core import shutdown
+    from mdot_live.core.checks import check_output, check_seed
 
     check_seed(args.seed)
     check_output(args.out, "--out", suffixes=FORMATS)  # before minutes of generation and rendering
     import torch
 
     torch.set_num_threads(1)
-    from mdot_live.generator import Generator, dance_to_audio
+    from mdot_live.dance.generator import Generator
+    from mdot_live.live.offline import dance_to_audio
 
     gen = Generator.load(args.checkpoint)
     given = None
     if args.beats is not None:
-        from mdot_live.beat_level import read_beat_times
+        from mdot_live.beats.level import read_beat_times
 
         given = read_beat_times(args.beats)
     shutdown.check()
@@ -62,26 +63,26 @@ def run(args) -> int:
 
 
 def write_motion(path: Path, motion, *, audio: Path | None = None, offsets=None) -> Path:
-    """Write ``motion`` by the file's suffix: ``.npz``, ``.bvh`` (mdot_live.bvh), ``.mp4`` (mdot_live.render).
+    """Write ``motion`` by the file's suffix: ``.npz``, ``.bvh`` (mdot_live.export.bvh), ``.mp4`` (mdot_live.export.video).
 
     ``audio`` is muxed into an ``.mp4``; ``offsets`` (24, 3) is the rest skeleton of a ``.bvh``
     (the generator checkpoint's; the canonical one when omitted).
     """
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        from mdot_live.motion import save_npz
+        from mdot_live.export.npz import save_npz
 
         return save_npz(path, motion)
     try:
         if suffix == ".bvh":
-            from mdot_live.bvh import save_bvh
+            from mdot_live.export.bvh import save_bvh
 
             save_bvh(path, motion, offsets=offsets)
             return path
         if suffix == ".mp4":
-            from mdot_live.render import render_motions
+            from mdot_live.export.video import render_motions
 
             render_motions(path, [motion], [f"MDOT-Net, {motion.meta.get('style', '')}"], audio_path=audio)
             return path

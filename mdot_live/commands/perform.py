@@ -66,7 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def demo_music(style: str, *, duration_s: float, tempo_bpm: float | None, sr: int, seed: int = 0):
     """The built-in demo piece for a style: ``(SynthMusic, style)`` (auto: the default style)."""
-    from mdot_live.synth import synth_music
+    from mdot_live.audio.synth import synth_music
 
     style = DEMO_DEFAULT_STYLE if style == "auto" else style
     meter, bpm = DEMO_MUSIC[style]
@@ -76,18 +76,19 @@ def demo_music(style: str, *, duration_s: float, tempo_bpm: float | None, sr: in
 
 
 def run(args: argparse.Namespace) -> int:
-    from mdot_live import shutdown
+    from mdot_live.core import shutdown
 
     shutdown.check()  # a stop from the first line on (the CLI routes SIGINT and SIGTERM to it)
-    from mdot_live import audio_in
-    from mdot_live.beats import OnlineBeatTracker
-    from mdot_live.commands._checks import check_output
-    from mdot_live.control_loop import MAX_RATE_HZ
-    from mdot_live.errors import ConfigError
-    from mdot_live.generator import Generator
-    from mdot_live.sinks import (Recorder, StatusLine, open_robot_process, open_robot_sink, open_sim_process,
-                                 open_sim_sink, render_recording)
-    from mdot_live.stream import Performance, PerformanceConfig
+    from mdot_live.audio import sources as audio_in
+    from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.core.checks import check_output
+    from mdot_live.live.control_loop import MAX_RATE_HZ
+    from mdot_live.core.errors import ConfigError
+    from mdot_live.dance.generator import Generator
+    from mdot_live.commands._sinks import open_robot_process, open_robot_sink, open_sim_process, open_sim_sink, render_recording
+    from mdot_live.live.status import StatusLine
+    from mdot_live.live.recorder import Recorder
+    from mdot_live.live.performance import Performance, PerformanceConfig
 
     outputs = args.output or ["sim"]
     if "record" in outputs and args.no_record:
@@ -190,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _check_numbers(args) -> None:
     """The numeric options, before anything is loaded (one ConfigError line naming the option)."""
-    from mdot_live.commands._checks import check_number, check_seed
+    from mdot_live.core.checks import check_number, check_seed
 
     check_seed(args.seed)
     check_number(args.duration_s, "--duration-s", low=0.0, high=24 * 3600.0, low_open=True)
@@ -212,12 +213,12 @@ def _write_wav(path: Path, y, sr: int) -> None:
 def choose_priority(requested: int | None, *, realtime: bool) -> int | None:
     """The ``SCHED_FIFO`` priority of the control thread (None: ordinary); the clocks run one above.
 
-    Not given: :data:`~mdot_live.control_loop.DEFAULT_REALTIME_PRIORITY` where this system allows
+    Not given: :data:`~mdot_live.live.control_loop.DEFAULT_REALTIME_PRIORITY` where this system allows
     it, else ordinary priority, printed (never silently). Given: exactly that (0: ordinary), a
     refusal is a ConfigError.
     """
-    from mdot_live.control_loop import DEFAULT_REALTIME_PRIORITY, clock_priority, realtime_refusal
-    from mdot_live.errors import ConfigError
+    from mdot_live.live.control_loop import DEFAULT_REALTIME_PRIORITY, clock_priority, realtime_refusal
+    from mdot_live.core.errors import ConfigError
 
     if requested is not None and not 0 <= requested <= 99:
         raise ConfigError(f"--realtime-priority must be 0..99, got {requested}")

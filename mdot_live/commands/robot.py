@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _driver(args, **options):
-    from mdot_live.commands._checks import check_number
+    from mdot_live.core.checks import check_number
     from robot.dynamixel import DynamixelDriver
     from robot.profile import load_profile
 
@@ -51,7 +51,7 @@ def _driver(args, **options):
 def _stoppable_sleep(seconds: float) -> None:
     """The driver's pacing sleep, ending at once in StopRequested on a stop signal: the one point
     a moving robot is stopped at, between two whole bus exchanges."""
-    from mdot_live import shutdown
+    from mdot_live.core import shutdown
 
     if shutdown.wait(seconds):
         shutdown.check()
@@ -77,7 +77,7 @@ def _scan(args) -> int:
 
 def _id_range(text: str) -> range:
     """``--ids`` as a range of servo IDs ("7" or "1-20", within 0..252)."""
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     lo, _, hi = text.partition("-")
     try:
@@ -123,8 +123,8 @@ def _pose(args) -> int:
 
     import numpy as np
 
-    from mdot_live import shutdown
-    from mdot_live.commands._checks import check_number
+    from mdot_live.core import shutdown
+    from mdot_live.core.checks import check_number
 
     check_number(args.speed, "--speed", low=0.0, high=360.0, low_open=True)
     profile, d = _driver(args, sleep=_stoppable_sleep)
@@ -166,7 +166,7 @@ def _torque(args) -> int:
 
 
 def _calibrate(args) -> int:
-    from mdot_live.errors import BusError
+    from mdot_live.core.errors import BusError
     from robot.profile import save_calibration
 
     profile, d = _driver(args)

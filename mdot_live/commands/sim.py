@@ -67,9 +67,9 @@ def _play(args) -> int:
 
 def _check_play_args(args) -> None:
     """``mdot sim play``'s numbers and outputs, checked before the simulator starts."""
-    from mdot_live.commands._checks import check_number, check_output
+    from mdot_live.core.checks import check_number, check_output
 
-    from mdot_live.errors import ConfigError
+    from mdot_live.core.errors import ConfigError
 
     check_number(args.seconds, "--seconds", low=0.0, low_open=True)
     check_number(args.preview_s, "--preview-s", low=0.0, high=10.0)
@@ -88,12 +88,13 @@ def _sim_bus(args) -> int:
     import sys
     import time
 
-    from mdot_live.commands._checks import check_number
+    from mdot_live.core.checks import check_number
 
     check_number(args.seconds, "--seconds", low=0.0, low_open=True)
 
     from robot.profile import load_profile
-    from sim.virtual_bus import PtyBusServer, VirtualBus
+    from sim.virtual_bus import VirtualBus
+    from sim.serial_port import PtyBusServer
 
     profile = load_profile(args.profile)
     bus = VirtualBus.from_profile(profile, angles_rad=profile.rest_pose_rad(), realtime=True)
