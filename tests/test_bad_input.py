@@ -224,10 +224,10 @@ CASES = [
     ("train-config-corrupt", "train --config {config_bad}", "config_bad.yaml"),
     ("train-config-list", "train --config {config_list}", "config_list.yaml"),
     ("train-config-unknown-key", "train --config {config_unknown}", "no_such_option"),
-    ("train-epochs-zero", "train --config mdot_v6_gw300 --epochs 0", "--epochs"),
-    ("train-minutes-nan", "train --config mdot_v6_gw300 --max-minutes nan", "--max-minutes"),
-    ("train-cpu-minutes-negative", "train --config mdot_v6_gw300 --max-cpu-minutes -1", "--max-cpu-minutes"),
-    ("train-seed-negative", "train --config mdot_v6_gw300 --seed -1", "--seed"),
+    ("train-epochs-zero", "train --config shipped --epochs 0", "--epochs"),
+    ("train-minutes-nan", "train --config shipped --max-minutes nan", "--max-minutes"),
+    ("train-cpu-minutes-negative", "train --config shipped --max-cpu-minutes -1", "--max-cpu-minutes"),
+    ("train-seed-negative", "train --config shipped --seed -1", "--seed"),
 ]
 
 TOOL_CASES = [
@@ -240,11 +240,11 @@ TOOL_CASES = [
     ("training.evaluation.drift", "shipped --seeds 0", "--seeds"),
     ("training.evaluation.selection", "{empty_dir} --min-diversity 1.5", "--min-diversity"),
     ("training.stamp", "{ck_truncated} --config {config_bad} --cache {empty_dir}", "config_bad.yaml"),
-    ("training.stamp", "{dir}/no.pt --config mdot_v6_gw300 --cache {cache_test_only}", "no.pt"),
+    ("training.stamp", "{dir}/no.pt --config shipped --cache {cache_test_only}", "no.pt"),
     ("training.data.ik", "{dir}/none", "none"),
     ("training.data.ik", "{empty_dir}", "empty_dir"),
     ("training.loss_balance", "{ck_text} --config {config_list}", "config_list.yaml"),
-    ("training.loss_balance", "{dir}/no.pt --config mdot_v6_gw300 --cache {empty_dir}", "no.pt"),
+    ("training.loss_balance", "{dir}/no.pt --config shipped --cache {empty_dir}", "no.pt"),
     ("training.evaluation.style_classifier", "--cache {empty_dir} --out {out}/c.pt", "empty_dir"),
     ("training.evaluation.style_classifier", "--cache {cache_test_only} --split {split_test_only} --out {out}/c.pt --steps 0",
      "--steps"),

@@ -23,7 +23,7 @@ TINY_MODEL = dict(local_dim=16, context_dim=16, latent_dim=16, decoder_dim=32, n
 
 def tiny_config(tmp_path, **kw) -> TrainConfig:
     base = dict(out_dir=str(tmp_path / "run"), batch_size=8, epochs=2, beats_per_sample=2, context_beats=3,
-                checkpoint_every=1, n_gen=3, model=dict(TINY_MODEL))
+                checkpoint_every=1, n_gen=3, model=dict(TINY_MODEL), name="tiny")
     base.update(kw)
     return TrainConfig(**base)
 
@@ -105,6 +105,7 @@ def test_resume_continues_exactly(tmp_path, replay):
     straight, resumed = straight_and_resumed(tmp_path, seed_replay=replay)
     meta = load_checkpoint(resumed).metadata
     assert meta["epochs"] == 2 and meta["steps"] > 0
+    assert meta["config_name"] == "tiny" and meta["config"]["name"] == "tiny"  # which config made it
     assert (tmp_path / "b" / "run" / "log.csv").read_text().count("\n") == meta["steps"] + 1
     with pytest.raises(CheckpointError, match="no training state"):
         train(tiny_config(tmp_path / "c", epochs=2), segments=_segments(), progress=False, resume=resumed)
@@ -203,27 +204,47 @@ def test_config_errors(tmp_path):
         TrainConfig(method="vae")
     with pytest.raises(ConfigError, match="no such training config"):
         load_train_config(tmp_path / "missing.yaml")
-    with pytest.raises(ConfigError, match=r"unknown training config 'mdot_v99'.*mdot_v8_replay"):
+    with pytest.raises(ConfigError, match=r"unknown training config 'mdot_v99'.*shipped"):
         load_train_config("mdot_v99")
 
 
 def test_config_by_name():
-    """``mdot train --config mdot_v8_replay`` finds the shipped YAML wherever configs/ was installed."""
-    assert load_train_config("mdot_v8_replay").seed_replay == 0.75
+    """``mdot train --config shipped`` finds the shipped YAML wherever configs/ was installed, and the
+    config keeps its name for the checkpoint."""
+    cfg = load_train_config("shipped")
+    assert cfg.name == "shipped" and cfg.seed_replay == 0.75
 
 
-@pytest.mark.parametrize("name,epochs,batch", [("mdot", 150, 128), ("no_gw", 150, 128), ("lstm_l2", 150, 128),
-                                               ("wgan", 150, 128), ("mdot_v2", 50, 128), ("no_gw_v2", 50, 128),
-                                               ("mdot_v3", 50, 128), ("mdot_v4", 50, 128), ("mdot_v4b", 50, 192),
-                                               ("mdot_v5", 50, 128), ("mdot_v8_replay", 50, 128),
-                                               ("no_gw_v8_replay", 50, 128), ("wgan_v8_replay", 50, 128),
-                                               ("mdot_v11_replay25", 50, 128), ("mdot_v11_replay50", 50, 128),
-                                               ("mdot_v14_gw100_replay", 50, 128)])
+def test_the_shipped_config_is_what_made_the_shipped_checkpoint():
+    """configs/train/shipped.yaml holds every setting the shipped checkpoint was trained with, seed
+    included (only the machine's folders differ)."""
+    from dataclasses import asdict
+
+    from mdot_live.dance.checkpoint import load_checkpoint
+    from mdot_live.dance.generator import DEFAULT_CHECKPOINT
+
+    meta = load_checkpoint(DEFAULT_CHECKPOINT).metadata
+    assert meta["config_name"] == "shipped"
+    recorded = meta["config"]
+    ours = asdict(load_train_config("shipped"))
+    differ = {k for k in set(recorded) | set(ours) if recorded.get(k, ours.get(k)) != ours.get(k, recorded.get(k))}
+    assert differ <= {"cache", "out_dir"}, {k: (ours.get(k), recorded.get(k)) for k in differ}
+
+
+def test_a_name_is_not_a_config_key(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: other\n")
+    with pytest.raises(ConfigError, match="unknown key.*name"):
+        load_train_config(path)
+
+
+@pytest.mark.parametrize("name,epochs,batch", [("mdot", 150, 128), ("shipped", 50, 128), ("no_gw", 50, 128),
+                                               ("lstm_l2", 50, 128), ("wgan", 50, 128)])
 def test_shipped_configs_load(name, epochs, batch):
     from mdot_live.core.paths import CONFIG_DIR
 
     cfg = load_train_config(CONFIG_DIR / "train" / f"{name}.yaml")
-    assert cfg.batch_size == batch and cfg.epochs == epochs
+    assert cfg.batch_size == batch and cfg.epochs == epochs and cfg.name == name
 
 
 def _free_port() -> int:

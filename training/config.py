@@ -18,8 +18,13 @@ METHODS = ("mdot", "lstm_l2", "wgan")
 
 @dataclass
 class TrainConfig:
-    """Everything a training run depends on (``configs/train/*.yaml``; unknown keys are an error)."""
+    """Everything a training run depends on (``configs/train/*.yaml``; unknown keys are an error).
 
+    ``name`` is the config file's name (``shipped`` for ``configs/train/shipped.yaml``), set by
+    :func:`load_train_config` and recorded in every checkpoint; it is not a YAML key.
+    """
+
+    name: str = ""
     method: str = "mdot"
     seed: int = 0
     cache: str | None = None            # prepared data (default: cache_dir("prepared"))
@@ -79,7 +84,7 @@ class TrainConfig:
 
 
 def load_train_config(path: str | Path, **overrides) -> TrainConfig:
-    """Read a training YAML (a path, or the name of one in ``configs/train/``: ``mdot_v6_gw300``);
+    """Read a training YAML (a path, or the name of one in ``configs/train/``: ``shipped``);
     ``overrides`` (non-None values) replace its keys."""
     import yaml
 
@@ -98,11 +103,12 @@ def load_train_config(path: str | Path, **overrides) -> TrainConfig:
         raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a training config must be a mapping of options, got {type(data).__name__}")
-    known = {f.name for f in fields(TrainConfig)}
+    known = {f.name for f in fields(TrainConfig)} - {"name"}
     unknown = set(data) - known
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {', '.join(sorted(map(str, unknown)))}")
     data.update({k: v for k, v in overrides.items() if v is not None})
+    data["name"] = path.stem
     try:
         return TrainConfig(**data)
     except (TypeError, ValueError) as exc:

@@ -5,7 +5,7 @@ values: GW works on mean-normalised costs (values near 1) while OT is in cost un
 RMSprop normalises the summed gradient, so a term whose gradient is a tiny fraction of the other's
 has no say in the update. Run::
 
-    python -m training.loss_balance --config configs/train/mdot_v3.yaml --cache DIR CHECKPOINT
+    python -m training.loss_balance --config shipped --cache DIR CHECKPOINT
 
 It prints, for a few training batches of the checkpoint's run, |grad OT|, |grad GW| (weight 1) and
 their ratio and cosine, i.e. the GW weight that would give the two equal pull.

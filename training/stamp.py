@@ -4,7 +4,7 @@ Checkpoints from before ``metadata["style_stats"]`` existed (beat-level hint, fl
 posture limit per style, :func:`training.windows.style_stats`) get it computed from the same training
 split of the prepared cache, exactly as training now stores it. Weights are untouched.
 
-``python -m training.stamp CKPT [CKPT ...] --config configs/train/mdot_v3.yaml --cache DIR``
+``python -m training.stamp CKPT [CKPT ...] --config shipped --cache DIR``
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ __all__ = ["add_train_arguments", "check_train_arguments", "main", "run_from_arg
 
 def add_train_arguments(parser) -> None:
     """The options of ``mdot train`` (shared with ``python -m training.train`` under torchrun)."""
-    parser.add_argument("--config", required=True, help="training YAML, or the name of one in configs/train/ (mdot_v6_gw300)")
+    parser.add_argument("--config", required=True, help="training YAML, or the name of one in configs/train/: shipped (the shipped model), mdot (the paper's settings), no_gw, wgan, lstm_l2")
     parser.add_argument("--cache", help="prepared data folder (default: the user cache 'prepared')")
     parser.add_argument("--out", help="output folder for checkpoints and log.csv (default: the config's out_dir)")
     parser.add_argument("--resume", help="training checkpoint to continue from (e.g. OUT/last.pt)")

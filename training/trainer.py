@@ -352,7 +352,7 @@ class Trainer:
     def checkpoint(self, *, wall_s: float, losses: dict, with_state: bool = True):
         cfg = self.cfg
         meta = {
-            "method": cfg.method, "config": asdict(cfg), "epochs": self.epoch, "steps": self.step,
+            "method": cfg.method, "config_name": cfg.name, "config": asdict(cfg), "epochs": self.epoch, "steps": self.step,
             "wall_s": round(wall_s, 1), "cpu_s": round(self.cpu_s, 1), "losses": losses,
             "train_sequences": self.data.names,
             "train_beats": int(self.data.rotations.shape[0]), "windows": int(len(self.data.gen_starts)),

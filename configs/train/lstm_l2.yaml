@@ -8,7 +8,7 @@ threads: 1
 beats_per_sample: 2
 context_beats: 8
 batch_size: 128
-epochs: 150
+epochs: 50                 # as in the results table's runs (the paper's 150 did not fit the budget)
 optimizer: rmsprop
 lr: 0.001
 warmup_steps: 100

@@ -6,7 +6,7 @@ from __future__ import annotations
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train", help="train MDOT-Net or a baseline on the prepared data",
-        description="Train with a config of configs/train/ (mdot, no_gw, lstm_l2, wgan); checkpoints and "
+        description="Train with a config of configs/train/ (shipped, mdot, no_gw, lstm_l2, wgan); checkpoints and "
                     "log.csv go to the config's out_dir (or --out). For several processes run "
                     "`torchrun --nproc_per_node N -m training.train --config ...`.")
     from training.train import add_train_arguments
