@@ -9,8 +9,9 @@ its own :class:`sim.sink.SimSink` (op3 profile: in-process virtual bus and pybul
 Per tick, as :func:`sim.play.play` feeds a dance, each sink gets the pose, the root translation
 and a ``--preview`` second look-ahead; timed is only what a real robot's host does per tick:
 ``sink.retargeter.retarget(rotations, root, preview, imu)`` (``stable`` ignores root and preview)
-plus ``sink.driver.write_goals(angles)`` (one sync write through dynamixel-sdk, the IMU read on
-op3 and, every 5th tick, a state read; the in-process virtual bus answers inside it). The physics
+plus ``sink.driver.write_goals(angles)`` (the clip to limits and speed, one sync write through
+dynamixel-sdk, the IMU read on op3 and, every 5th tick, a state read; the in-process virtual bus
+answers inside it). The physics
 step after it is not timed. The first ``--warmup`` ticks are left out. Prints p50, p99 and max
 (ms) per mode (and the two calls' shares), the ratio dance / stable, and whether dance's p99 is
 under ``--budget-ms`` (5 ms).

@@ -12,8 +12,9 @@ contiguous gyro/accelerometer/roll-pitch-yaw block with one READ after the sync 
 :attr:`DynamixelDriver.imu` holds the latest :class:`~robot.imu.ImuReading` (None without an IMU
 or after a failed read, which is counted, never raised).
 
-Safety sits in the write path: every goal is clipped to the profile limits and to the velocity
-limit for one tick, and the angles actually sent are returned. A servo hardware error
+Safety sits in the write path, and only there: every goal is clipped to the profile limits and
+to the velocity limit for one tick at the control rate (both counted in ``counters.clamped_limit``
+and ``counters.clamped_velocity``), and the angles actually sent are returned. A servo hardware error
 (overload, overheating, voltage, ...) or a lost bus triggers :meth:`safe_stop`: stop streaming,
 hold the present position, then torque off, and raise :class:`~mdot_live.core.errors.BusError`
 naming the servo. :meth:`close` eases to the rest pose at a safe speed before torque off.
@@ -88,6 +89,8 @@ class BusCounters:
     retries: int = 0
     imu_reads: int = 0
     imu_failures: int = 0       # IMU reads that failed (driver.imu is None until the next good one)
+    clamped_limit: int = 0      # joint-ticks whose wanted angle was outside the profile limits
+    clamped_velocity: int = 0   # joint-ticks whose step the velocity limit cut (see safe_goal)
 
     @property
     def errors(self) -> int:
@@ -124,12 +127,15 @@ class DynamixelDriver:
         ``sleep(seconds)`` used while easing and holding (a simulator passes its own stepper).
     clock : callable
         ``clock()`` in seconds, the time stamp of IMU readings.
+    control_rate_hz : float, optional
+        Rate of :meth:`write_goals` calls (the profile's when omitted): the write path's velocity
+        clip allows one tick of ``1 / control_rate_hz`` per call.
     """
 
     def __init__(self, profile: RobotProfile, *, port: str | None = None, port_handler=None,
                  baud_rate: int | None = None, state_every: int = 5, retries: int = 2,
                  lost_after: int = 3, hold_s: float = 0.3, ease_speed_dps: float = 45.0, sleep=time.sleep,
-                 clock=time.monotonic):
+                 clock=time.monotonic, control_rate_hz: float | None = None):
         self.profile = profile
         self.port_name = port or profile.port
         self.baud_rate = baud_rate or profile.baud_rate
@@ -144,7 +150,8 @@ class DynamixelDriver:
         self.sleep = sleep
         self.clock = clock
         self.imu: ImuReading | None = None   # the latest IMU reading (None: no IMU, or the last read failed)
-        self.dt_s = 1.0 / profile.control_rate_hz
+        self.control_rate_hz = float(control_rate_hz or profile.control_rate_hz)
+        self._dt_s = 1.0 / self.control_rate_hz
         self.counters = BusCounters()
         n = profile.num_servos
         self.state = ServoState(np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, int))
@@ -362,12 +369,28 @@ class DynamixelDriver:
             self.ease_to(ease_to)
 
     # -- streaming -------------------------------------------------------------------------------
+    @property
+    def dt_s(self) -> float:
+        """One control tick (s), ``1 / control_rate_hz``; fixed at construction."""
+        return self._dt_s
+
     def safe_goal(self, angles_rad: np.ndarray) -> np.ndarray:
-        """Clip to the profile limits and to one tick at the velocity limit (the safety layer)."""
-        a = np.clip(np.asarray(angles_rad, dtype=float), self.profile.lower_rad, self.profile.upper_rad)
+        """Clip to the profile limits and to one tick at the velocity limit (the safety layer).
+
+        The only place where goals are clipped. Counts, per joint, the ticks where the wanted
+        angle was outside ``[lower, upper]`` (``counters.clamped_limit``) and where the velocity
+        limit cut the step from the last goal (``counters.clamped_velocity``).
+        """
+        lower, upper = self.profile.lower_rad, self.profile.upper_rad
+        wanted = np.asarray(angles_rad, dtype=float)
+        with np.errstate(invalid="ignore"):
+            self.counters.clamped_limit += int(np.count_nonzero((wanted < lower) | (wanted > upper)))
+        a = np.clip(wanted, lower, upper)
         if self.last_goal_rad is not None:
-            step = self.profile.velocity_limit_rad_s * self.dt_s
-            a = self.last_goal_rad + np.clip(a - self.last_goal_rad, -step, step)
+            step = self.profile.velocity_limit_rad_s * self._dt_s
+            d = a - self.last_goal_rad
+            self.counters.clamped_velocity += int(np.count_nonzero(np.abs(d) > step))
+            a = self.last_goal_rad + np.clip(d, -step, step)
         return a
 
     def _send(self, angles_rad: np.ndarray) -> bool:

@@ -1,4 +1,4 @@
-"""SMPL local rotations -> joint angles of a robot profile, safe to send to the servos.
+"""SMPL local rotations -> joint angles of a robot profile (the driver's write path clips them).
 
 Method
 1. Forward kinematics of the SMPL pose gives each segment's global rotation; a fixed change of
@@ -16,8 +16,10 @@ Method
    polygon with ``margin_m``; leg angles come from closed-form leg IK. ``full``: each leg takes the
    human hip and knee angles (no adduction past straight down) and the ankles keep the feet level
    under an upright torso. ``upper``: a fixed stance. Root translation is not executed.
-5. Safety: a two-tap average (0.5 tick of lag) smooths, then angles are clamped to the profile
-   limits and each step to the velocity limit at the control rate.
+5. Smoothing: a non-finite angle is held at the last output, then a two-tap average (0.5 tick of
+   lag) smooths. The output is not clipped here: the driver's write path
+   (:meth:`robot.dynamixel.DynamixelDriver.safe_goal`) is the one place where angles are clipped
+   to the profile limits and each step to the velocity limit at the control rate.
 """
 
 from __future__ import annotations
@@ -81,8 +83,8 @@ class Retargeter:
         dynamic balance (:mod:`robot.dance`); ``upper``: fixed stance; ``full``: the human's legs
         open loop (for a fixed base only).
     control_rate_hz : float, optional
-        Rate at which :meth:`retarget` is called (the profile's when omitted); sets the
-        velocity limit per call.
+        Rate at which :meth:`retarget` is called (the profile's when omitted): the stance's and
+        the dance controller's time step (the driver, built at the same rate, bounds the speed).
     margin_m : float
         Minimum distance of the centre of mass inside the support polygon (stable mode).
     """
@@ -98,7 +100,6 @@ class Retargeter:
         self.kin = RobotKinematics(profile.urdf_path)
         self.lower = profile.lower_rad
         self.upper = profile.upper_rad
-        self.max_step = profile.velocity_limit_rad_s / self.control_rate_hz
         off = rest_offsets()
         self._cal = {}
         for side in "lr":
@@ -120,18 +121,19 @@ class Retargeter:
         self.reset()
 
     def reset(self, angles_rad: np.ndarray | None = None) -> None:
-        """Forget the filter state; the next command is rate-limited from ``angles_rad``
-        (the profile's rest pose when omitted)."""
+        """Forget the filter state; until the first output, non-finite angles are held at
+        ``angles_rad`` (the profile's rest pose when omitted)."""
         self._prev_raw: np.ndarray | None = None
-        self._cmd = self.profile.rest_pose_rad() if angles_rad is None else np.asarray(angles_rad, float).copy()
+        self._out = self.profile.rest_pose_rad() if angles_rad is None else np.asarray(angles_rad, float).copy()
         self._prev_pitch = {"l": 0.0, "r": 0.0}
         self._stance: np.ndarray | None = None
         self._stance_v = np.zeros(5)
         self.last_balance_scale = 1.0
         self.last_com_margin_m = float("nan")
-        self.clamped = {"limit": 0, "velocity": 0, "non_finite": 0}   # joint-ticks clamped (see retarget)
+        self.non_finite = 0      # joint-ticks whose human angle was not finite and was held (see retarget)
+        self.out_of_limits = 0   # joint-ticks whose human angle was outside the limits (counted, not clipped)
         if self.dance is not None:
-            self.dance.reset(self._cmd)
+            self.dance.reset(self._out)
 
     # -- the human side ------------------------------------------------------------------------
     def _segments(self, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -307,12 +309,14 @@ class Retargeter:
 
     def retarget(self, rotations: np.ndarray, root_translation: np.ndarray | None = None,
                  preview: list | None = None, imu=None) -> np.ndarray:
-        """Joint angles (rad, profile order) for one SMPL pose ``(24, 3, 3)``, within limits.
+        """Joint angles (rad, profile order) for one SMPL pose ``(24, 3, 3)``, smoothed, not clipped.
 
-        Consecutive calls are one control tick apart: no output step exceeds the velocity limit
-        times the tick and no angle leaves ``[lower, upper]``; ``clamped`` counts the joint-ticks
-        where the human's angle was outside the limits or not finite, and where the speed limit
-        cut the step. In ``dance`` mode
+        Consecutive calls are one control tick apart. A non-finite angle is held at the last
+        output (``non_finite`` counts those joint-ticks; ``out_of_limits`` those where the
+        human's angle was outside the limits), then the two-tap average smooths. The result may
+        leave ``[lower, upper]`` or step faster than the velocity limit: the driver's
+        write path (:meth:`robot.dynamixel.DynamixelDriver.safe_goal`) clips both and counts
+        them (``counters.clamped_limit``, ``counters.clamped_velocity``). In ``dance`` mode
         ``root_translation`` (SMPL, m) and ``preview`` (the coming ticks' ``(rotations,
         root_translation)``, the look-ahead) feed the step plan, and ``imu`` (an
         :class:`robot.imu.ImuReading`) the balance feedback; the other modes ignore them.
@@ -320,22 +324,18 @@ class Retargeter:
         human = self.human_angles(rotations)
         wanted = self.to_vector(human)
         finite = np.isfinite(wanted)
-        self.clamped["non_finite"] += int(np.count_nonzero(~finite))
+        self.non_finite += int(np.count_nonzero(~finite))
         with np.errstate(invalid="ignore"):
-            self.clamped["limit"] += int(np.count_nonzero((wanted < self.lower) | (wanted > self.upper)))
+            self.out_of_limits += int(np.count_nonzero((wanted < self.lower) | (wanted > self.upper)))
         raw = wanted
         if self.dance is not None:
             raw = self.to_vector(self.dance.step(rotations, root_translation, preview, human, imu))
             finite = np.isfinite(raw)
-        raw = np.where(finite, raw, self._cmd)
+        raw = np.where(finite, raw, self._out)
         smooth = raw if self._prev_raw is None else 0.5 * (raw + self._prev_raw)
         self._prev_raw = raw
-        target = np.clip(smooth, self.lower, self.upper)
-        step = target - self._cmd
-        self.clamped["velocity"] += int(np.count_nonzero(np.abs(step) > self.max_step))
-        cmd = self._cmd + np.clip(step, -self.max_step, self.max_step)
-        self._cmd = np.clip(cmd, self.lower, self.upper)
-        return self._cmd.copy()
+        self._out = smooth
+        return smooth.copy()
 
 
 def direction_errors_deg(retargeter: Retargeter, rotations: np.ndarray, angles_rad: np.ndarray) -> dict[str, float]:

@@ -9,10 +9,12 @@ Ctrl-C, or an error; after a safe stop (hardware error, lost bus) torque is alre
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
+from mdot_live.core.errors import ConfigError
 from robot.dynamixel import DynamixelDriver
 from robot.profile import RobotProfile, load_profile
 from robot.retarget import Retargeter
@@ -29,8 +31,11 @@ class RobotSink:
         Serial device (the profile's when omitted).
     mode : {"stable", "dance", "upper", "full"}
         Retargeting mode (see :mod:`robot.retarget`).
+    control_rate_hz : float, optional
+        Ticks per second (the profile's when omitted), of the retargeting and of the driver.
     driver : DynamixelDriver, optional
-        A ready driver (e.g. on the in-process virtual bus); built from ``port`` otherwise.
+        A ready driver (e.g. on the in-process virtual bus), built at the same control rate
+        (ConfigError otherwise); built from ``port`` when omitted.
     """
 
     def __init__(self, profile: str | Path | RobotProfile = "op3", *, port: str | None = None,
@@ -39,8 +44,11 @@ class RobotSink:
         self.profile = profile if isinstance(profile, RobotProfile) else load_profile(profile)
         self.retargeter = Retargeter(self.profile, mode, control_rate_hz,
                                      has_imu=getattr(self.profile, "imu", None) is not None)
-        self.driver = driver or DynamixelDriver(self.profile, port=port)
-        self.driver.dt_s = 1.0 / self.retargeter.control_rate_hz   # the write path's speed clip per tick
+        rate = self.retargeter.control_rate_hz
+        self.driver = driver or DynamixelDriver(self.profile, port=port, control_rate_hz=rate)
+        if not math.isclose(self.driver.control_rate_hz, rate):   # the write path's speed clip per tick
+            raise ConfigError(f"the driver runs at {self.driver.control_rate_hz:g} Hz, the retargeting at "
+                              f"{rate:g} Hz: build the driver with control_rate_hz={rate:g}")
         self.is_open = False
 
     def open(self) -> "RobotSink":

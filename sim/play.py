@@ -153,6 +153,10 @@ def play(dance: str | Path | Motion, *, profile="op3", mode: str = "stable", vid
         seconds = len(poses) / rate
         counters = sink.driver.counters
         bus_errors = counters.errors + sink.bus.bad_packets
+        # joint-ticks: the human's angle outside the limits or not finite (the retargeter counts,
+        # and holds the non-finite), the step cut by the driver's write path (the one clip)
+        clamped = {"limit": sink.retargeter.out_of_limits, "velocity": counters.clamped_velocity,
+                   "non_finite": sink.retargeter.non_finite}
     rows = sink.trace.arrays()
     lift_offs = {side: lift_offs_s(rows["time_s"], rows["foot_contact"][:, i])
                  for i, side in enumerate(("left", "right"))}
@@ -175,7 +179,7 @@ def play(dance: str | Path | Motion, *, profile="op3", mode: str = "stable", vid
         "direction_error_deg": {k: float(np.mean(v)) for k, v in fid.items()},
         "balance_scale_mean": float(np.mean(scales)) if scales else math.nan,
         "robot_lift_offs_s": lift_offs,
-        "clamped": dict(sink.retargeter.clamped),
+        "clamped": clamped,
         **_dance_report(sink.retargeter, poses, root, rate, lift_offs),
     }
 

@@ -59,9 +59,10 @@ class SimSink(RobotSink):
         self.sim = Simulator(prof, self.bus, fixed_base=fixed_base, gui=gui)
         self.gui = gui
         self.port_handler = VirtualPortHandler(self.bus)
-        driver = DynamixelDriver(prof, port_handler=self.port_handler, sleep=self._sim_sleep)
+        driver = DynamixelDriver(prof, port_handler=self.port_handler, sleep=self._sim_sleep,
+                                 control_rate_hz=control_rate_hz)
         super().__init__(prof, mode=mode, control_rate_hz=control_rate_hz, driver=driver)
-        self.dt_s = 1.0 / self.retargeter.control_rate_hz
+        self.dt_s = self.driver.dt_s          # the simulator's control tick, the driver's
         self.video_path = Path(video) if video else None
         self.video_fps = video_fps
         self.beside = beside

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from mdot_live.core import rotations as R
 from mdot_live.core.errors import BusError
 from robot.dynamixel import DynamixelDriver, bus_time_s, sync_write_bytes
 from robot.profile import load_profile
+from robot.retarget import Retargeter
 from robot.tables import HW_OVERHEATING, P1_OVERLOAD, Reg
 from sim.virtual_bus import VirtualBus
 from sim.serial_port import VirtualPortHandler
@@ -66,6 +70,63 @@ def test_write_path_clips_to_limits_and_speed():
     for _ in range(200):
         sent = drv.write_goals(wild)
     np.testing.assert_allclose(sent, profile.upper_rad)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(["stable", "full", "upper"]), st.sampled_from(["op3", "bioloid_ax12"]),
+       st.integers(0, 2**32 - 1), st.floats(0.1, 3.0))
+def test_random_poses_never_break_limits_or_speed(mode, name, seed, scale):
+    """Retargeted random poses through the write path: what the driver sends never leaves the
+    limits and never steps faster than the velocity limit (the clip is the driver's alone)."""
+    profile = load_profile(name)
+    bus = VirtualBus.from_profile(profile, angles_rad=profile.rest_pose_rad())
+    bus.kinematic = False
+    drv = DynamixelDriver(profile, port_handler=VirtualPortHandler(bus), sleep=lambda s: None).open()
+    drv.start()
+    rt = Retargeter(profile, mode)
+    rt.reset(drv.last_goal_rad)
+    rng = np.random.default_rng(seed)
+    step = profile.velocity_limit_rad_s / rt.control_rate_hz
+    prev = drv.last_goal_rad.copy()
+    for _ in range(8):
+        rot = R.axis_angle_to_matrix(rng.normal(0, scale, (24, 3)))
+        a = drv.write_goals(rt.retarget(rot))
+        assert np.all(a >= profile.lower_rad - 1e-12) and np.all(a <= profile.upper_rad + 1e-12)
+        assert np.all(np.abs(a - prev) <= step + 1e-12)
+        prev = a
+    drv.close(ease=False)
+
+
+def test_write_path_counts_what_it_clipped_at_its_control_rate():
+    profile, bus, _, drv = _rig(control_rate_hz=100.0)
+    assert drv.control_rate_hz == 100.0 and drv.dt_s == 0.01
+    drv.open()
+    drv.start()                                         # started at zero
+    step = profile.velocity_limit_rad_s * 0.01          # one tick at 100 Hz
+    assert drv.counters.clamped_limit == 0 and drv.counters.clamped_velocity == 0
+    goal = np.zeros(profile.num_servos)
+    goal[0] = profile.upper_rad[0] + 1.0                # outside the limits (and too far for a tick)
+    goal[1] = 0.5 * step[1]                             # neither
+    goal[2] = -3.0 * step[2]                            # within the limits, three ticks away
+    assert profile.lower_rad[2] < goal[2] and profile.upper_rad[0] > step[0]
+    sent = drv.write_goals(goal)
+    assert drv.counters.clamped_limit == 1 and drv.counters.clamped_velocity == 2
+    np.testing.assert_allclose(sent[:3], [step[0], goal[1], -step[2]])
+    drv.write_goals(goal)
+    assert drv.counters.clamped_limit == 2 and drv.counters.clamped_velocity == 4
+    with pytest.raises(AttributeError):
+        drv.dt_s = 0.02                                 # fixed at construction
+    drv.close(ease=False)
+
+
+def test_a_sink_refuses_a_driver_at_another_control_rate():
+    from mdot_live.core.errors import ConfigError
+    from robot.sink import RobotSink
+
+    profile, _, _, drv = _rig()
+    with pytest.raises(ConfigError, match="control_rate_hz=100"):
+        RobotSink(profile, control_rate_hz=100.0, driver=drv)
+    assert RobotSink(profile, driver=drv).driver is drv
 
 
 def test_model_mismatch_and_missing_servo_are_named():

@@ -1,4 +1,4 @@
-"""Retargeting: known poses, limits and speed on random poses, balance, leg IK."""
+"""Retargeting: known poses, smoothing without a clip (the driver clips), balance, leg IK."""
 
 from __future__ import annotations
 
@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from mdot_live.core import rotations as R
 from robot.kinematics import RobotKinematics, leg_ik, rot_x, rot_y
@@ -94,21 +92,25 @@ def test_upper_mode_holds_a_fixed_stance():
     assert a["l_knee"] == pytest.approx(BASE_KNEE_RAD)
 
 
-@settings(max_examples=60, deadline=None)
-@given(st.sampled_from(["stable", "full", "upper"]), st.sampled_from(["op3", "bioloid_ax12"]),
-       st.integers(0, 2**32 - 1), st.floats(0.1, 3.0))
-def test_random_poses_never_break_limits_or_speed(mode, name, seed, scale):
-    profile = OP3 if name == "op3" else AX
-    rt = Retargeter(profile, mode)
-    rng = np.random.default_rng(seed)
-    step = profile.velocity_limit_rad_s / rt.control_rate_hz
-    prev = profile.rest_pose_rad()
-    for _ in range(8):
-        rot = R.axis_angle_to_matrix(rng.normal(0, scale, (24, 3)))
+def test_retarget_smooths_and_holds_and_leaves_the_clip_to_the_driver():
+    """The two-tap average of the human's angles, not clipped (the driver's write path clips:
+    tests/test_robot_driver.py); non-finite angles are held at the last output."""
+    rt, human = Retargeter(AX, "full"), Retargeter(AX, "full")
+    rng = np.random.default_rng(4)
+    prev, outside = None, 0
+    for _ in range(6):
+        rot = R.axis_angle_to_matrix(rng.normal(0, 3.0, (24, 3)))
+        want = human.to_vector(human.human_angles(rot))
         a = rt.retarget(rot)
-        assert np.all(a >= profile.lower_rad - 1e-12) and np.all(a <= profile.upper_rad + 1e-12)
-        assert np.all(np.abs(a - prev) <= step + 1e-12)
-        prev = a
+        np.testing.assert_array_equal(a, want if prev is None else 0.5 * (want + prev))
+        outside += int(np.count_nonzero((a < AX.lower_rad) | (a > AX.upper_rad)))
+        prev = want
+    assert outside > 0                                               # not clipped here
+    assert rt.out_of_limits > 0 and rt.non_finite == 0
+    rt.reset(a)
+    rt.human_angles = lambda rot: dict.fromkeys(AX.joint_names, math.nan)
+    np.testing.assert_array_equal(rt.retarget(rot), a)               # held where it was
+    assert rt.non_finite == AX.num_servos
 
 
 def test_unknown_mode_is_refused():
