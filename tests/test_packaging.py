@@ -31,6 +31,29 @@ def test_project_file_maps_configs_paths():
     assert project_file("/abs/split.yaml") == Path("/abs/split.yaml")
 
 
+def _runtime_asset_names() -> set[str]:
+    """The files of ``mdot_live/assets`` the runtime loads: the shipped beat ensemble, the generator
+    checkpoint and the style classifier (their default paths, as the code names them)."""
+    from mdot_live.beats.activation import DEFAULT_BEAT_NETS
+    from mdot_live.dance.generator import DEFAULT_CHECKPOINT
+    from training.evaluation.style_classifier import DEFAULT_PATH as STYLE_CLASSIFIER
+
+    return {p.name for p in (*DEFAULT_BEAT_NETS, DEFAULT_CHECKPOINT, STYLE_CLASSIFIER)}
+
+
+def test_assets_hold_only_runtime_files_and_fold_nets_sit_with_the_benchmarks():
+    """``package-data`` ships ``assets/*`` whole, so the folder holds only what the runtime loads; the
+    fold networks the benchmarks read are in ``benchmarks/beat_nets``. The fast twin of the wheel check below."""
+    from mdot_live.beats.activation import N_SHIPPED_NETS, SHIPPED_TAGS
+    from mdot_live.core.paths import ASSET_DIR
+    from training.train_beat_net import FOLD_NET_DIR, N_FOLDS, fold_net_name
+
+    assert {p.name for p in ASSET_DIR.iterdir()} == _runtime_asset_names()
+    folds = [fold_net_name(f, s, t) for f in range(N_FOLDS) for t in SHIPPED_TAGS for s in range(N_SHIPPED_NETS)]
+    assert [n for n in folds if not (FOLD_NET_DIR / n).is_file()] == []
+    assert FOLD_NET_DIR.relative_to(REPO_ROOT) == Path("benchmarks", "beat_nets")
+
+
 @pytest.mark.slow
 def test_wheel_carries_configs_checkpoint_and_urdf(tmp_path):
     """Build the wheel as ``pip install .`` does (isolated build, pyproject.toml's setuptools) and check
@@ -52,4 +75,8 @@ def test_wheel_carries_configs_checkpoint_and_urdf(tmp_path):
     assert not missing, f"configs missing from the wheel: {missing}"
     for f in ("mdot_live/assets/mdot_default.pt", "mdot_live/assets/style_classifier.pt"):
         assert f in names
+    # every asset the runtime loads, and nothing else (no fold network: those stay in benchmarks/)
+    assets = {n.removeprefix("mdot_live/assets/") for n in names if n.startswith("mdot_live/assets/")}
+    assert assets == _runtime_asset_names()
+    assert not any(("beat_net" in n and "fold" in n) or n.startswith("benchmarks/") for n in names)
     assert any(n.startswith("robot/urdf/") for n in names)

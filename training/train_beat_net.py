@@ -5,12 +5,12 @@ dance songs (``../shared/dance_dataset``, librosa's offline beats as labels) and
 loops (:mod:`mdot_live.audio.synth`, exact labels), plus silence and noise with no beats.
 
 Honest evaluation: the GTZAN excerpts are split into two folds (two excerpts per genre each).
-``--folds`` trains one network per fold on everything except that fold; the benchmark scores
+``--only folds`` trains one network per fold on everything except that fold; the benchmark scores
 each excerpt with the network that never saw it. The shipped default network is trained on all.
 
 The tracker averages an ensemble of networks of two recipes that differ otherwise only in their
-seed: run this once per seed and recipe (``beat_net_[TAG_]seed{S}.npz`` and
-``beat_net_[TAG_]fold{F}_seed{S}.npz``).
+seed: run this once per seed and recipe (``beat_net_[TAG_]seed{S}.npz`` into ``mdot_live/assets``,
+shipped; ``beat_net_[TAG_]fold{F}_seed{S}.npz`` into ``benchmarks/beat_nets``, benchmarks only).
 
 Usage::
 
@@ -348,6 +348,11 @@ def fold_net_name(fold: int, seed: int, tag: str = "") -> str:
     return beat_net_file_name(seed, tag, fold)
 
 
+FOLD_NET_DIR = ROOT / "benchmarks" / "beat_nets"
+"""Where the fold networks (:func:`fold_net_name`) live: outside the package, as only the benchmarks
+read them; the wheel ships just the all-data networks of ``mdot_live/assets``."""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--prepare-only", action="store_true")
@@ -362,7 +367,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dance-speeds", action="store_true",
                         help=f"add speed-changed copies of the trained-on dance songs (x{DANCE_SPEEDS})")
     parser.add_argument("--tag", default="", help="recipe name in the file names (beat_net_TAG_seedS.npz)")
-    parser.add_argument("--out-dir", type=Path, default=ASSET_DIR)
+    parser.add_argument("--out-dir", type=Path, default=None,
+                        help="write every network here (default: the all-data nets to mdot_live/assets, "
+                             "the fold nets to benchmarks/beat_nets)")
     args = parser.parse_args(argv)
     import torch
 
@@ -373,19 +380,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(items)} items, {sum(len(i['frames']) for i in items)} frames")
     if args.prepare_only:
         return 0
-    args.out_dir.mkdir(parents=True, exist_ok=True)
     items = [i for i in items if i["source"] not in ("dance_test", "dance_off_level")]
     runs = []
     if args.only in (None, "folds"):
-        runs += [(fold_net_name(f, args.seed, args.tag), [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
+        runs += [(args.out_dir or FOLD_NET_DIR, fold_net_name(f, args.seed, args.tag),
+                  [i for i in items if i["fold"] != f]) for f in range(N_FOLDS)]
     if args.only in (None, "all"):
-        runs.append((net_name(args.seed, args.tag), items))
-    for name, train_items in runs:
+        runs.append((args.out_dir or ASSET_DIR, net_name(args.seed, args.tag), items))
+    for out_dir in {r[0] for r in runs}:  # before training, so a bad folder fails at once
+        out_dir.mkdir(parents=True, exist_ok=True)
+    for out_dir, name, train_items in runs:
         print(f"training {name} on {len(train_items)} items", flush=True)
         net = train(train_items, config, steps=args.steps, hidden=args.hidden, seed=args.seed,
                     inputs=args.inputs, peak_lr=args.peak_lr, source_weights=weights)
-        np.savez_compressed(args.out_dir / name, **net)
-        print(f"  wrote {args.out_dir / name}")
+        np.savez_compressed(out_dir / name, **net)
+        print(f"  wrote {out_dir / name}")
     return 0
 
 
