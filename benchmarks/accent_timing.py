@@ -1,15 +1,11 @@
 """Where beat-locked accents land, and why: the dance beats' offset from the beats, decomposed.
 
 For each demo piece (its true beats, announced as early as the tracker announces, so the tracker is
-factored out) the live path runs as fast as possible with beat lock, once per accent estimator:
+factored out) the live path runs as fast as possible with beat lock and the scheduler's accent
+estimate: the minimum of the played motion's speed, central differences over +-``accent_span_s``
+of the slerped content, around the slowest key interval (how it was chosen: docs/experiments.md).
 
-- ``dense`` (the scheduler's): the minimum of the played motion's speed, central differences over
-  +-``accent_span_s`` of the slerped content, around the slowest key interval;
-- ``parabola`` (the second round's): the slowest key interval's midpoint refined by a parabola
-  through its neighbours' speeds;
-- ``midpoint``: the slowest key interval's midpoint.
-
-Printed per piece and estimator (medians over the beats, ms after the beat): when playback passes
+Printed per piece (medians over the beats, ms after the beat): when playback passes
 the estimated accent phase (the phase rate's own error), the output's speed minima at the control
 rate (central differences), and the paper's dance beats at 25 fps (``training.evaluation.metrics``), with
 beat matching minus chance. Usage::
@@ -24,33 +20,12 @@ import argparse
 import numpy as np
 
 
-def key_interval_accent(sch, centre: int, lead_beats: float, *, refine: bool, dense):
-    """The slowest key interval's midpoint, refined by a parabola when ``refine`` (the second
-    round's estimate); None where the scheduler's own estimate finds no reachable accent."""
-    if dense(sch, centre, lead_beats=lead_beats) is None:
-        return None
-    ph, speed, w = sch._kf_phase, sch._kf_speed, sch.lock_window_beats
-    mid = 0.5 * (ph[1:] + ph[:-1])
-    inner = np.zeros(len(speed), dtype=bool)
-    inner[1:-1] = ((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])
-                   & np.isfinite(speed[:-2]) & np.isfinite(speed[2:]))
-    cand = np.flatnonzero(inner & (mid >= centre - w) & (mid <= centre + w))
-    m = int(cand[np.argmin(speed[cand])])
-    if not refine:
-        return float(mid[m])
-    s0, s1, s2 = speed[m - 1], speed[m], speed[m + 1]
-    curv = s0 - 2 * s1 + s2
-    shift = 0.5 * (s0 - s2) / curv if curv > 1e-12 else 0.0
-    return float(mid[m] + np.clip(shift, -0.5, 0.5) / 10)
-
-
-def run(style: str, mode: str, duration_s: float, gen):
+def run(style: str, duration_s: float, gen):
     from beat_lock import Collect, GivenBeats
 
     from mdot_live.audio.sources import ArraySource
     from mdot_live.commands.perform import demo_music
     from mdot_live.core.motion import Motion
-    from mdot_live.live.scheduler import Scheduler
     from mdot_live.live.performance import Performance, PerformanceConfig
     from training.evaluation.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions
 
@@ -62,9 +37,6 @@ def run(style: str, mode: str, duration_s: float, gen):
     perf = Performance(ArraySource(music.y, sr=fc.sr, fast=True), gen, [sink],
                        tracker=GivenBeats(beats, config.lead_s, fc.fps), config=config)
     sch = perf.scheduler
-    if mode != "dense":
-        sch._find_accent = lambda centre, lead_beats: key_interval_accent(
-            sch, centre, lead_beats, refine=mode == "parabola", dense=Scheduler._find_accent)
     log, pushes = [], []
     pose_at, push = sch.pose_at, sch.push
 
@@ -109,17 +81,18 @@ def main() -> None:
     import torch
 
     from mdot_live.dance.generator import Generator
+    from mdot_live.live.performance import PerformanceConfig
 
     torch.set_num_threads(1)
     gen = Generator.load(args.checkpoint)
-    print(f"checkpoint {gen.source}; demo music, true beats announced 120 ms ahead; medians, ms after the beat")
-    print(f"{'piece':8s} {'estimator':9s} {'beat ms':>7s} {'phase at accent':>15s} {'output minima':>13s} "
+    print(f"checkpoint {gen.source}; demo music, true beats announced {PerformanceConfig().lead_s * 1e3:.0f} ms "
+          "ahead; medians, ms after the beat")
+    print(f"{'piece':8s} {'beat ms':>7s} {'phase at accent':>15s} {'output minima':>13s} "
           f"{'dance beats 25 fps':>18s} {'BM - chance':>11s}")
     for style in args.styles:
-        for mode in ("dense", "parabola", "midpoint"):
-            interval, phase_ms, out_ms, db_ms, bm = run(style, mode, args.demo_s, gen)
-            print(f"{style:8s} {mode:9s} {interval * 1e3:7.0f} {phase_ms:+15.1f} {out_ms:+13.1f} {db_ms:+18.1f} "
-                  f"{bm:+11.3f}", flush=True)
+        interval, phase_ms, out_ms, db_ms, bm = run(style, args.demo_s, gen)
+        print(f"{style:8s} {interval * 1e3:7.0f} {phase_ms:+15.1f} {out_ms:+13.1f} {db_ms:+18.1f} "
+              f"{bm:+11.3f}", flush=True)
 
 
 if __name__ == "__main__":

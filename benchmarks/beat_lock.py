@@ -31,7 +31,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -75,20 +74,17 @@ class Collect:
 
 
 def live_motion(y, sr, gen, style, *, beat_lock: bool, seed: int, lead_s: float, activation: str,
-                rate_hz: float = 50.0, given_beats: np.ndarray | None = None, tempo_prior_bpm: float | None = 120.0,
-                tempo_prior_octaves: float = 1.0, latency_s: float | None = None, tracker_kwargs: dict | None = None,
-                beat_grid: int | None = None):
+                rate_hz: float = 50.0, given_beats: np.ndarray | None = None, beat_grid: int | None = None):
     from mdot_live.audio.sources import ArraySource
     from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.live.timing import lead_frames
     from mdot_live.core.motion import Motion
     from mdot_live.live.performance import Performance, PerformanceConfig
 
     sink = Collect()
     fc = gen.feature_config
     if given_beats is None:
-        tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)),
-                                    latency_s=latency_s, **(tracker_kwargs or {"tempo_prior_bpm": tempo_prior_bpm,
-                                                                                "tempo_prior_octaves": tempo_prior_octaves}))
+        tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=lead_frames(lead_s, fc.fps))
     else:
         tracker = GivenBeats(given_beats, lead_s, fc.fps)
     perf = Performance(ArraySource(y, sr=sr, fast=True), gen, [sink], tracker=tracker,
@@ -141,15 +137,6 @@ def reference_beats(path: Path, y: np.ndarray, sr: int, gen, hint_s: float) -> t
                                 onset=frames[:, gen.feature_config.onset_column], onset_fps=gen.feature_config.fps)
     note = "level as tracked" if fix is None else f"{fix['action']} (tracked interval {fix['from_interval_s']:.3f} s)"
     return fixed, note
-
-
-def style_tempo_prior_bpm(generator, style: str) -> float | None:
-    """The tempo (BPM) of ``style``'s median beat interval in the generator's training data (the
-    checkpoint's ``beat_interval_hint_s``); None for "auto" or a checkpoint without it."""
-    if style == "auto":
-        return None
-    hint = generator.beat_interval_hint_s(style)
-    return None if hint is None else 60.0 / hint
 
 
 def songs(args, sr, gen):
@@ -211,17 +198,13 @@ def tracker_agreement(report, reference_s: np.ndarray, span_s: tuple[float, floa
     return float(f), float(np.median(d) * 1e3) if d.size else float("nan")
 
 
-COLUMNS = {  # key: (heading, live or offline, beat lock, beats given, style tempo prior)
-    "lock": ("live lock", "live", True, False, False),
-    "nolock": ("live no lock", "live", False, False, False),
-    "given": ("given beats, lock", "live", True, True, False),
-    "given_nolock": ("given, no lock", "live", False, True, False),
-    "offline": ("offline lock", "offline", True, True, False),
-    "offline_nolock": ("offline no lock", "offline", False, True, False),
-    "prior": ("live lock, prior", "live", True, False, True),
-    "prior_nolock": ("live no lock, prior", "live", False, False, True),
-    "style": ("live lock, style set", "live", True, False, "style"),
-    "alt_lead": ("live lock, alt lead", "live", True, False, False),
+COLUMNS = {  # key: (heading, live or offline, beat lock, beats given)
+    "lock": ("live lock", "live", True, False),
+    "nolock": ("live no lock", "live", False, False),
+    "given": ("given beats, lock", "live", True, True),
+    "given_nolock": ("given, no lock", "live", False, True),
+    "offline": ("offline lock", "offline", True, True),
+    "offline_nolock": ("offline no lock", "offline", False, True),
 }
 
 
@@ -238,21 +221,12 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--lead-s", type=float, default=None, help="tracker announcement lead (default: the live default)")
-    p.add_argument("--alt-lead-s", type=float, default=0.2, help="announcement lead of the 'alt_lead' column")
     p.add_argument("--columns", default="lock,nolock,given,given_nolock,offline,offline_nolock",
-                   help=f"which dances to score, comma-separated from {', '.join(COLUMNS)} ('prior': the "
-                        "tracker given a tempo prior at the style's beat interval; 'style': the tracker's own "
-                        "settings for a known style, mdot_live.beats.style.style_tracker_settings)")
-    p.add_argument("--latency-s", type=float, default=None,
-                   help="the online tracker's latency_s (its beat times are the frame stamps less this; default: its own)")
-    p.add_argument("--prior-octaves", type=float, default=1.0, help="width of the style tempo prior (octaves)")
+                   help=f"which dances to score, comma-separated from {', '.join(COLUMNS)}")
     p.add_argument("--span", choices=("song", "danced"), default="song",
                    help="score a dataset song from its first to its last reference beat, or only inside its danced span")
     p.add_argument("--beat-grid", type=int, default=None, metavar="N",
                    help="the live path's beat grid (beats in the fit; 0: the tracker's beats; default: the live default)")
-    p.add_argument("--tracker-kwargs", type=json.loads, default={},
-                   help='JSON of further OnlineBeatTracker settings for every live column, e.g. '
-                        '\'{"soft_window_frames": null}\' (a baseline in the same run)')
     p.add_argument("--report", type=Path, default=None,
                    help="prepared cache's report.json (style beat intervals; default: <cache>/prepared/report.json)")
     args = p.parse_args()
@@ -273,7 +247,7 @@ def main() -> None:
     unknown = set(keys) - set(COLUMNS)
     if unknown:
         p.error(f"unknown columns {sorted(unknown)}")
-    print(f"checkpoint {gen.source}; tracker {args.tracker} {json.dumps(args.tracker_kwargs)}, lead {lead_s:.2f} s; beat matching (paper 5.6) "
+    print(f"checkpoint {gen.source}; tracker {args.tracker}, lead {lead_s:.2f} s; beat matching (paper 5.6) "
           f"minus chance, within the reference beats' span; reference beats at the style's level")
     print(f"{'song':12s} {'style':8s} " + " ".join(f"{COLUMNS[k][0]:>19s}" for k in keys)
           + "   tracker F / offset per live column; reference")
@@ -288,22 +262,13 @@ def main() -> None:
             note += f", scored in the danced span {span[0]:.1f}-{span[1]:.1f} s"
         res, agree = {}, {}
         for key in keys:
-            _, where, lock, given, prior = COLUMNS[key]
+            _, where, lock, given = COLUMNS[key]
             if where == "offline":
                 res[key] = score(offline_motion(y, sr, gen, style, ref, args.seed, beat_lock=lock), ref, span)
                 continue
-            bpm = style_tempo_prior_bpm(gen, style) if prior else 120.0
-            kwargs = {"tempo_prior_bpm": bpm, "tempo_prior_octaves": args.prior_octaves if prior else 1.0}
-            if prior == "style":  # the beat tracker's own settings for a known style
-                from mdot_live.beats.style import style_tracker_settings
-
-                kwargs = style_tracker_settings(gen.beat_interval_hint_s(style))
-            kwargs.update(args.tracker_kwargs)
-            motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed,
-                                      lead_s=args.alt_lead_s if key == "alt_lead" else lead_s,
-                                      activation=args.tracker, given_beats=ref if given else None, tempo_prior_bpm=bpm,
-                                      tempo_prior_octaves=args.prior_octaves if prior else 1.0,
-                                      latency_s=args.latency_s, tracker_kwargs=kwargs, beat_grid=args.beat_grid)
+            motion, rep = live_motion(y, sr, gen, style, beat_lock=lock, seed=args.seed, lead_s=lead_s,
+                                      activation=args.tracker, given_beats=ref if given else None,
+                                      beat_grid=args.beat_grid)
             res[key] = score(motion, ref, span)
             if not given:
                 agree[key] = tracker_agreement(rep, ref, span if args.span == "danced" else None)
@@ -319,8 +284,8 @@ def main() -> None:
             continue
         mean = {k: (np.mean([r[k][0] for r, _ in sel]), np.mean([r[k][1] for r, _ in sel])) for k in keys}
         med = {k: np.nanmedian([r[k][3] for r, _ in sel]) for k in keys}
-        pairs = [(a, b) for a, b in (("lock", "offline"), ("nolock", "offline_nolock"), ("given", "offline"),
-                                      ("prior", "offline")) if a in mean and b in mean]
+        pairs = [(a, b) for a, b in (("lock", "offline"), ("nolock", "offline_nolock"), ("given", "offline"))
+                 if a in mean and b in mean]
         fmean = {k: np.mean([a[k][0] for _, a in sel]) for k in sel[0][1]}
         print(f"mean over {len(sel)} {group} songs: "
               + ", ".join(f"{k} BM {v[0]:.3f} chance {v[1]:.3f} ({v[0] - v[1]:+.3f})" for k, v in mean.items())

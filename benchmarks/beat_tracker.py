@@ -8,7 +8,8 @@ scores use, for each beat, ``max(time_s, emitted_s)``: a live dancer can act on 
 Honesty:
 
 - The beat networks were trained on part of gtzan_dev: each excerpt is scored by the ensemble of
-  fold networks (``beat_net_fold{F}_seed{S}.npz``, one per seed) trained without its fold.
+  fold networks (``benchmarks/beat_nets/beat_net_fold{F}_seed{S}.npz``, one per seed) trained
+  without its fold.
 - ``--singles`` also scores each fold network alone and the ensembles of the first k seeds (the
   spread between training runs). ``--tags`` names the recipes in the ensemble (file-name tags,
   "" for ``beat_net_seed{S}``); ``--compare-tags`` also scores each recipe's networks alone, on
@@ -28,15 +29,16 @@ Honesty:
   gets no prior, so these rows are not part of the comparison with it.
 - madmom runs as its ``DBNBeatTracker online`` program does: frames that end at the current
   sample (``origin='online'``), 100 fps, forward DBN fed one activation at a time; a beat is
-  reported (and could be acted on) at the frame it is detected in. ``--madmom-centred`` adds the
-  earlier harness (centred frames, 23 ms of look-ahead), for comparison.
+  reported (and could be acted on) at the frame it is detected in.
+- ``--lead N`` (default: the live path's announcement lead, ``PerformanceConfig.lead_s`` in
+  frames) also scores ours announcing each beat N frames ahead.
 
 Usage::
 
     python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--test-split]
                                       [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3]
                                       [--tags "" flux] [--compare-tags]
-                                      [--madmom-centred] [--no-gtzan] [--candidate JSON] [--cross]
+                                      [--no-gtzan] [--candidate JSON] [--cross] [--lead N]
                                       [--levels] [--style-prior]
 """
 
@@ -64,6 +66,7 @@ from mdot_live.audio.features import FeatureConfig, StreamingFeatures, load_audi
 from mdot_live.beats.offline import offline_beats
 from mdot_live.core.paths import ASSET_DIR, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 from training.data.dataset import danced_span_s  # noqa: E402
+from training.train_beat_net import FOLD_NET_DIR
 
 WINDOW_S = 0.07
 
@@ -142,10 +145,8 @@ def track(frames: np.ndarray, act: np.ndarray, config: FeatureConfig, settings: 
     return events, time.process_time() - t0
 
 
-def madmom_beats(y44: np.ndarray, *, centred: bool = False) -> list:
-    """madmom online as documented (causal frames), or with the earlier centred frames."""
-    if centred:
-        return madmom_online_beats(y=y44, sr=44100, origin="offline")
+def madmom_beats(y44: np.ndarray) -> list:
+    """madmom online as documented (causal frames)."""
     return madmom_online_beats(y=y44, sr=44100)
 
 
@@ -394,8 +395,7 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
             rows[name_all].append(score_events(c["ref"], events))
             cpu[name_all] += c["t_front"] + t
 
-    others = ([] if args.skip_madmom else ["madmom online"]) + (["madmom, centred frames (old harness)"]
-                                                                 if args.madmom_centred else [])
+    others = [] if args.skip_madmom else ["madmom online"]
     for n in others + ["librosa offline"]:
         rows[n], cpu[n] = [], 0.0
     cross = ["  madmom's activation -> our filter", "  our activation -> madmom's DBN"] if args.cross else []
@@ -408,11 +408,6 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
             mm = madmom_beats(y44)
             cpu["madmom online"] += time.process_time() - t0
             rows["madmom online"].append(score_events(c["ref"], mm))
-            if args.madmom_centred:
-                t0 = time.process_time()
-                mm = madmom_beats(y44, centred=True)
-                cpu[others[-1]] += time.process_time() - t0
-                rows[others[-1]].append(score_events(c["ref"], mm))
         if args.cross:
             mm_act = madmom_activation(load_audio(path, sr=44100))
             events, _ = track(c["frames"], madmom_to_our_frames(mm_act, len(c["frames"])), config, default)
@@ -424,7 +419,7 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
         cpu["librosa offline"] += time.process_time() - t0
         rows["librosa offline"].append(score(c["ref"], lb, None))
         short = {ours: "ours", "madmom online": "madmom", "librosa offline": "librosa"}
-        print(f"  {path.stem:16s} " + "  ".join(f"{short.get(n, 'centred')} {rows[n][i]['F']:.2f}"
+        print(f"  {path.stem:16s} " + "  ".join(f"{short[n]} {rows[n][i]['F']:.2f}"
                                                 for n in [ours] + others + ["librosa offline"]), flush=True)
     summarise(rows, cpu, audio_s, "gtzan_dev (70 ms F-measure after 5 s)")
     paired_difference(rows, ours, "madmom online")
@@ -550,22 +545,27 @@ def split_benchmark(args, config, block_frames, shipped, settings, variants, ite
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
+    from mdot_live.live.performance import PerformanceConfig
+    from mdot_live.live.timing import lead_frames
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--limit", type=int, default=None, help="only the first N excerpts")
     parser.add_argument("--no-gtzan", action="store_true", help="only the dance songs")
     parser.add_argument("--skip-madmom", action="store_true")
-    parser.add_argument("--madmom-centred", action="store_true",
-                        help="also run madmom with centred frames (the earlier, non-causal harness)")
     parser.add_argument("--dance", type=int, default=0,
                         help="also score up to N held-out dance songs (first 60 s) against their level-fixed offline beats")
     parser.add_argument("--test-split", action="store_true",
                         help="also score the generator's test-split songs (danced span) per song; phase "
                              "profile (on-beat, half-beat shares, gaps) of the lead-frames beats the live path uses")
     parser.add_argument("--block", type=int, default=1024, help="audio block size for our tracker")
-    parser.add_argument("--lead", type=int, default=6,
-                        help="also score ours announcing beats this many frames ahead (the live path's 0.12 s)")
-    parser.add_argument("--fold-dir", type=Path, default=ASSET_DIR,
-                        help="folder of beat_net_fold{F}_seed{S}.npz (train_beat_net.py --only folds --out-dir)")
+    live_lead_s = PerformanceConfig().lead_s
+    live_lead = lead_frames(live_lead_s, FeatureConfig().fps)
+    parser.add_argument("--lead", type=int, default=live_lead,
+                        help="also score ours announcing beats this many frames ahead (0: not; default "
+                             f"{live_lead}, the live path's PerformanceConfig.lead_s, {live_lead_s:g} s)")
+    parser.add_argument("--fold-dir", type=Path, default=FOLD_NET_DIR,
+                        help="folder of beat_net_[TAG_]fold{F}_seed{S}.npz (default benchmarks/beat_nets, "
+                             "where train_beat_net.py --only folds writes them)")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(range(N_SHIPPED_NETS)))
     parser.add_argument("--tags", nargs="+", default=list(SHIPPED_TAGS),
                         help='recipes of the ensemble by file-name tag ("" = beat_net_seed{S}.npz)')
@@ -574,7 +574,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--singles", action="store_true", help="also score each fold network alone")
     parser.add_argument("--tune", action="store_true", help="cross-validate the filter settings across the folds")
     parser.add_argument("--candidate", type=json.loads, default=None,
-                        help='other filter settings to score beside the shipped ones, as JSON (e.g. \'{"late_any": true}\')')
+                        help='other filter settings to score beside the shipped ones, as JSON (e.g. \'{"min_peak": 0.1}\')')
     parser.add_argument("--cross", action="store_true",
                         help="also feed madmom's activation to our filter and ours to madmom's DBN")
     parser.add_argument("--levels", action="store_true",

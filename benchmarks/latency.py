@@ -160,7 +160,6 @@ def main() -> None:
     default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
 
     from mdot_live.audio.sources import ArraySource
-    from mdot_live.beats.tracker import OnlineBeatTracker
     from mdot_live.commands.perform import demo_music
     from mdot_live.live.performance import Performance, PerformanceConfig
 
@@ -177,7 +176,7 @@ def main() -> None:
     print(f"control loop alone      jitter p50 {base50:6.3f} ms  p99 {base99:6.3f} ms   "
           f"{base_under} underruns (baseline)")
 
-    tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
+    tracker = config.tracker(fc, activation=args.tracker)
     source = ArraySource(music.y, sr=fc.sr, play=False, name="demo music")
     sinks = [null_process()]
     if args.sim:

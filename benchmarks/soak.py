@@ -129,16 +129,11 @@ def main() -> None:
                         "(stall_probe.py), each stall against the music's tempo changes and the beats")
     p.add_argument("--tempo-change-s", type=float, default=120.0,
                    help="the music changes tempo every this many seconds (default 120)")
-    p.add_argument("--queue-lead-s", type=float, default=None,
-                   help="how far ahead the live process queues each pose (default: PerformanceConfig's)")
-    p.add_argument("--lead-s", type=float, default=None,
-                   help="how long before a beat the tracker announces it (default: PerformanceConfig's)")
     args = p.parse_args()
 
     from latency import load_generator, null_process
 
     from mdot_live.audio.sources import ArraySource
-    from mdot_live.beats.tracker import OnlineBeatTracker
     from mdot_live.live.control_loop import ControlLoop
     from mdot_live.live.scheduler import Scheduler
     from mdot_live.commands._sinks import open_sim_process
@@ -156,9 +151,7 @@ def main() -> None:
     # Stream time of the first beat at each new tempo.
     beat_s = music.beat_times_s
     changes_s = [float(beat_s[np.searchsorted(beat_s, t - 1e-9)]) for t, _ in tempi[1:] if t < beat_s[-1]]
-    leads = {k: v for k, v in (("queue_lead_s", args.queue_lead_s), ("lead_s", args.lead_s)) if v is not None}
-    config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority,
-                               **leads)
+    config = PerformanceConfig(style="cha-cha", control_rate_hz=args.rate, realtime_priority=args.realtime_priority)
     print(f"generator: {label}; {args.duration_s:.0f} s of music in real time (tempo changes at "
           f"{', '.join(f'{c:.1f}' for c in changes_s) or 'none'} s); control {args.rate:g} Hz, "
           f"priority {args.realtime_priority or 'normal'}; simulator {'on' if args.sim else 'off'}; "
@@ -169,7 +162,7 @@ def main() -> None:
     sinks = [Recorder(out / "soak.npz", rate_hz=args.rate)]
     if args.sim:
         sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
-    tracker = OnlineBeatTracker(fc, activation=args.tracker, lead_frames=max(1, round(config.lead_s * fc.fps)))
+    tracker = config.tracker(fc, activation=args.tracker)
     perf = Performance(ArraySource(music.y, sr=fc.sr, play=False, name="soak music"), gen, sinks,
                        config=config, tracker=tracker)
     del music  # only the source's copy is needed from here

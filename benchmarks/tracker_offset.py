@@ -9,10 +9,10 @@ offset, and over all matched beats the median (the constant a live performance c
 the tracker's beat times).
 
 ``--gtzan`` measures against human annotations instead: the excerpts of
-``../shared/beat_dataset/gtzan_dev``, each tracked by the fold networks that never saw it (as
-``benchmarks/beat_tracker.py`` scores them), and librosa's offline beats of the same excerpts
-against the same annotations, so an offset against librosa can be split into the tracker's own
-and librosa's.
+``../shared/beat_dataset/gtzan_dev``, each tracked by the fold networks that never saw it
+(``benchmarks/beat_nets``, as ``benchmarks/beat_tracker.py`` scores them), and librosa's offline
+beats of the same excerpts against the same annotations, so an offset against librosa can be split
+into the tracker's own and librosa's.
 
 Usage::
 
@@ -31,10 +31,11 @@ import numpy as np
 def announced_beats(y: np.ndarray, fc, *, lead_s: float, latency_s: float | None, activation="net") -> np.ndarray:
     """Beat times the online tracker announces over ``y``, 20 ms blocks as in the live path."""
     from mdot_live.beats.tracker import OnlineBeatTracker
+    from mdot_live.live.timing import lead_frames
     from mdot_live.audio.features import StreamingFeatures
 
     features = StreamingFeatures(fc)
-    tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=max(1, round(lead_s * fc.fps)),
+    tracker = OnlineBeatTracker(fc, activation=activation, lead_frames=lead_frames(lead_s, fc.fps),
                                 latency_s=latency_s)
     block = int(round(0.02 * fc.sr))
     out = []
@@ -73,9 +74,9 @@ def gtzan(args) -> None:
     from mdot_live.beats.activation import SHIPPED_TAGS, BeatActivationEnsemble
     from mdot_live.audio.features import FeatureConfig, load_audio
     from mdot_live.beats.offline import offline_beats
-    from mdot_live.core.paths import ASSET_DIR, shared_beat_dataset
+    from mdot_live.core.paths import shared_beat_dataset
     from mdot_live.live.performance import PerformanceConfig
-    from training.train_beat_net import fold_net_name, gtzan_clips
+    from training.train_beat_net import FOLD_NET_DIR, fold_net_name, gtzan_clips
 
     torch.set_num_threads(1)
     root = shared_beat_dataset()
@@ -83,7 +84,7 @@ def gtzan(args) -> None:
         raise SystemExit("beat dataset not found (../shared/beat_dataset/gtzan_dev)")
     clips = gtzan_clips(root / "gtzan_dev")[: args.max_songs]
     fc = FeatureConfig()
-    ens = {f: BeatActivationEnsemble.load([ASSET_DIR / fold_net_name(f, s, t) for t in SHIPPED_TAGS for s in range(4)])
+    ens = {f: BeatActivationEnsemble.load([FOLD_NET_DIR / fold_net_name(f, s, t) for t in SHIPPED_TAGS for s in range(4)])
            for f in sorted({c[3] for c in clips})}
     lead = PerformanceConfig().lead_s
     ours, lib = [], []

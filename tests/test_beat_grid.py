@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from mdot_live.beats.grid import BeatGrid
+from mdot_live.core.errors import ConfigError
 
 
 def run(grid: BeatGrid, times, intervals):
@@ -57,5 +58,5 @@ def test_a_window_of_one_beat_is_the_tracker_itself_and_zero_is_refused():
     times = 0.6 * np.arange(10) + rng.normal(0, 0.02, 10)
     out = run(BeatGrid(1), times, np.full(10, 0.6))
     np.testing.assert_array_equal(out[:, 0], times)
-    with pytest.raises(ValueError, match="at least 1 beat"):
+    with pytest.raises(ConfigError, match="at least 1 beat"):
         BeatGrid(0)

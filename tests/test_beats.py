@@ -15,7 +15,7 @@ from mdot_live import cli
 from mdot_live.beats.tracker import BeatEvent, OnlineBeatTracker
 from mdot_live.beats.style import style_guess
 from mdot_live.beats.activation import BeatActivationNet
-from mdot_live.core.errors import CheckpointError
+from mdot_live.core.errors import CheckpointError, ConfigError, DataError
 from mdot_live.audio.features import FeatureConfig, extract_features
 from mdot_live.audio.synth import beat_grid, click_track, synth_music
 
@@ -76,29 +76,26 @@ def test_tempo_jump_followed_within_four_beats():
 
 @pytest.mark.parametrize("bpm", [87.0, 128.0])
 def test_beat_times_are_not_held_to_the_frame_grid(bpm):
-    """Sixth round: a steady beat whose period is not a whole number of frames (87 BPM: 34.5
-    frames) is announced at the posterior-mean time, not at the most probable state's frame, whose
-    times alternate about a frame around the beat."""
+    """A steady beat whose period is not a whole number of frames (87 BPM: 34.5 frames) is
+    announced at the posterior-mean time, not at the most probable state's frame, whose times
+    alternate about a frame around the beat."""
     beats = beat_grid(bpm, duration_s=20.0, start_s=0.3)
     y = click_track(beat_times_s=beats, duration_s=20.0, sr=SR, downbeat_times_s=beats[::3])
-    spread = {}
-    for window in (4.0, None):
-        events, _ = _track(y, block=480, lead_frames=6, soft_window_frames=window)
-        times = np.array([e.time_s for e in events])
-        assert np.all(np.diff(times) > 0)
-        times = times[times > 5.0]
-        err = times - beats[np.abs(times[:, None] - beats[None, :]).argmin(axis=1)]
-        assert np.all(np.abs(err) < 0.035)
-        spread[window] = float(err.std())
-        intervals = np.array([e.interval_s for e in events if e.time_s > 5.0])
-        if window is not None:
-            assert np.median(np.abs(intervals - 60.0 / bpm)) < 0.005
-    assert spread[4.0] < 0.009 < 0.012 < spread[None]
+    events, _ = _track(y, block=480, lead_frames=6)
+    times = np.array([e.time_s for e in events])
+    assert np.all(np.diff(times) > 0)
+    times = times[times > 5.0]
+    err = times - beats[np.abs(times[:, None] - beats[None, :]).argmin(axis=1)]
+    assert np.all(np.abs(err) < 0.035)
+    assert float(err.std()) < 0.009
+    intervals = np.array([e.interval_s for e in events if e.time_s > 5.0])
+    assert np.median(np.abs(intervals - 60.0 / bpm)) < 0.005
 
 
 def test_soft_window_rejects_bad_values():
-    with pytest.raises(ValueError, match="soft_window_frames"):
-        OnlineBeatTracker(soft_window_frames=-1.0)
+    for bad in (-1.0, None):
+        with pytest.raises(ConfigError, match="soft_window_frames"):
+            OnlineBeatTracker(soft_window_frames=bad)
 
 
 def test_silence_and_white_noise_give_no_beat(rng):
@@ -161,9 +158,9 @@ def test_onset_values_input():
     tracker = OnlineBeatTracker(onset_fps=config.fps, activation="onset")
     events = tracker.push(frames[:, config.onset_column])
     assert _f_after(beats, events) > 0.95
-    with pytest.raises(ValueError):
+    with pytest.raises(DataError, match="onset values of shape"):
         tracker.push(frames)
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError, match="push_audio"):
         tracker.push_audio(y)
 
 
@@ -506,13 +503,9 @@ def test_missed_beat_probability_holds_the_beat_when_only_downbeats_are_heard(we
     for kw in ({"miss_probability": 0.1}, style_tracker_settings(60.0 / 88.0)):
         events = OnlineBeatTracker(onset_fps=fps, activation="onset", **kw).push(x)
         assert _f_after(beats, events, start_s=12.0) > 0.95, kw
-    # the fifth round's default (surprise-gated jump, missed beats likelier in weak passages) holds too
+    # the default (surprise-gated jump, missed beats likelier in weak passages) holds too
     events = OnlineBeatTracker(onset_fps=fps, activation="onset").push(x)
     assert _f_after(beats, events, start_s=12.0) > 0.95
-    # the fourth round's filter re-phases there (F 0.0 when this was written)
-    events = OnlineBeatTracker(onset_fps=fps, activation="onset", surprise_threshold=None,
-                               weak_miss_probability=0.0).push(x)
-    assert _f_after(beats, events, start_s=12.0) < 0.95
 
 
 def _filter(**kw):
@@ -523,7 +516,7 @@ def _filter(**kw):
 
 
 def test_uniform_jump_only_on_surprise():
-    for threshold, activation, jumps in ((0.5, 0.01, False), (0.5, 0.9, True), (None, 0.01, True)):
+    for threshold, activation, jumps in ((0.5, 0.01, False), (0.5, 0.9, True), (0.0, 0.01, True)):
         f = _filter(surprise_threshold=threshold)
         state = int(f.first[20] + 10)  # mid-beat: the next frame is no beat state
         f.alpha = np.zeros(f.n_states)
@@ -559,8 +552,8 @@ def test_weak_passage_raises_missed_beat_probability():
 
 def test_new_filter_options_are_checked():
     for kw, name in (({"surprise_threshold": 1.0}, "surprise_threshold"), ({"surprise_threshold": -0.1}, "surprise_threshold"),
-                     ({"weak_miss_probability": 1.0}, "weak_miss_probability"), ({"weak_peak": 0.0}, "weak_peak")):
-        with pytest.raises(ValueError, match=name):
+                     ({"surprise_threshold": None}, "surprise_threshold"), ({"weak_peak": 0.0}, "weak_peak")):
+        with pytest.raises(ConfigError, match=name):
             OnlineBeatTracker(**kw)
 
 
@@ -572,10 +565,10 @@ def test_style_tracker_settings():
                  "miss_probability": STYLE_MISS_PROBABILITY}
     assert OnlineBeatTracker(**s).push(np.zeros((0, FeatureConfig().dim))) == []
     for bad in (0.0, -1.0, float("nan")):
-        with pytest.raises(ValueError):
+        with pytest.raises(ConfigError, match="beat_interval_s"):
             style_tracker_settings(bad)
     for bad in (-0.1, 1.0):
-        with pytest.raises(ValueError, match="miss_probability"):
+        with pytest.raises(ConfigError, match="miss_probability"):
             OnlineBeatTracker(miss_probability=bad)
 
 
@@ -597,19 +590,15 @@ class _ScriptedFilter:
         return self.script[min(self.k, len(self.script)) - 1]
 
 
-@pytest.mark.parametrize("late_any", [False, True])
-def test_late_any_announces_a_beat_the_best_state_jumped_across(late_any):
+def test_a_beat_the_best_state_jumped_across_is_announced_late():
     # frames 0-3: 8..5 frames to the beat; frame 4: the best state is 2 frames past its beat
     # (a jump from a state 5 frames before it: outside lead + late = 3 frames)
     script = [(8, 20), (7, 20), (6, 20), (5, 20), (18, 20), (17, 20)]
-    tracker = OnlineBeatTracker(onset_fps=50.0, activation="onset", late_any=late_any)
+    tracker = OnlineBeatTracker(onset_fps=50.0, activation="onset")
     tracker._filter = _ScriptedFilter(script)
     tracker.reset()
     tracker.push(np.full(len(script), 0.5))
-    if late_any:
-        assert tracker._beat_index == 1 and tracker._last_beat_frame == 4 - 2
-    else:
-        assert tracker._beat_index == 0
+    assert tracker._beat_index == 1 and tracker._last_beat_frame == 4 - 2
 
 
 def test_benchmark_helpers():

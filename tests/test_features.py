@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from mdot_live.core.errors import AudioError
+from mdot_live.core.errors import AudioError, ConfigError, DataError
 from mdot_live.audio.features import FeatureConfig, StreamingFeatures, beat_features, extract_features, frame_times_s, load_audio
 from mdot_live.beats.offline import offline_beats
 
@@ -109,7 +109,7 @@ def test_config_round_trip_and_dim():
     c = FeatureConfig()
     assert c.dim == 53 and c.fps == 50.0 and 50 % 25 == 0
     assert FeatureConfig.from_dict(c.to_dict()) == c
-    with pytest.raises(ValueError, match="unknown"):
+    with pytest.raises(ConfigError, match="unknown"):
         FeatureConfig.from_dict({**c.to_dict(), "nope": 1})
 
 
@@ -128,7 +128,7 @@ def test_beat_features_average_the_held_frames():
     later = frames.copy()
     later[int(1.3 * fps) - 1 :] = 1e6
     np.testing.assert_array_equal(beat_features(later, feature_fps=fps, beat_times_s=beats), seg)
-    with pytest.raises(ValueError):
+    with pytest.raises(DataError, match="beat_times_s must be strictly increasing"):
         beat_features(frames, feature_fps=fps, beat_times_s=np.array([1.0, 0.5]))
 
 

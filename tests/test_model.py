@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from mdot_live.core import rotations as R
+from mdot_live.core.errors import ConfigError
 from mdot_live.dance.model import MDOTGenerator, ModelConfig, heading_frame
 
 
@@ -121,7 +122,7 @@ def test_no_noise_config_is_deterministic():
 
 
 def test_bad_config_raises():
-    with pytest.raises(ValueError, match="context_cell"):
+    with pytest.raises(ConfigError, match="context_cell"):
         ModelConfig(music_dim=5, context_cell="transformer")
-    with pytest.raises(ValueError, match="unknown model config"):
+    with pytest.raises(ConfigError, match="unknown model config"):
         ModelConfig.from_dict({"music_dim": 5, "layers": 3})

@@ -26,7 +26,7 @@ def _beat(tilt_deg: float, height_m: float = 1.0, seed: int = 0):
 def test_poses_leaning_beyond_the_limit_are_turned_back_onto_it():
     rot, trans = _beat(tilt_deg=180.0)  # ends upside down
     posture = StylePosture(foot_height_m=0.0, root_tilt_max_deg=30.0)
-    out_r, out_t = stabilise_beat(rot, trans, posture, grounding=0.0)
+    out_r, out_t, _ = stabilise_beat(rot, trans, posture, grounding=0.0)
     tilt_in = np.linspace(0.0, 180.0, K)
     np.testing.assert_allclose(root_tilt_deg(out_r[:, 0]), np.minimum(tilt_in, 30.0), atol=0.01)
     turned = np.degrees(R.geodesic(out_r[:, 0].astype(np.float64), rot[:, 0].astype(np.float64)))
@@ -37,7 +37,7 @@ def test_poses_leaning_beyond_the_limit_are_turned_back_onto_it():
 
 def test_poses_inside_the_limits_are_left_alone_without_grounding():
     rot, trans = _beat(tilt_deg=20.0)
-    out_r, out_t = stabilise_beat(rot, trans, StylePosture(0.0, 30.0), grounding=0.0)
+    out_r, out_t, _ = stabilise_beat(rot, trans, StylePosture(0.0, 30.0), grounding=0.0)
     np.testing.assert_allclose(out_r, rot, atol=1e-7)
     np.testing.assert_array_equal(out_t, trans)
 
@@ -46,7 +46,7 @@ def test_grounding_moves_the_mean_foot_height_by_its_share():
     rot, trans = _beat(tilt_deg=0.0, height_m=1.5)
     before = foot_height_m(rot.astype(np.float64), trans.astype(np.float64), rest_offsets())
     floor = 0.1
-    _, out_t = stabilise_beat(rot, trans, StylePosture(floor, 30.0), grounding=0.5)
+    _, out_t, _ = stabilise_beat(rot, trans, StylePosture(floor, 30.0), grounding=0.5)
     after = foot_height_m(rot.astype(np.float64), out_t.astype(np.float64), rest_offsets())
     shift = 0.5 * (floor - before.mean())
     np.testing.assert_allclose(after - before, shift * np.arange(1, K + 1) / K, atol=1e-5)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mdot_live.core import rotations as R
+from mdot_live.core.errors import DataError
 from mdot_live.core.motion import Motion
 from mdot_live.live.scheduler import POSES_PER_BEAT, Scheduler, idle_pose
 from mdot_live.core.skeleton import JOINT_INDEX
@@ -133,13 +134,13 @@ def test_accents_later_than_the_announcement_allows_are_not_chased():
 def test_bad_beats_are_rejected():
     s = Scheduler()
     rot, trans = sway_beat(0)
-    with pytest.raises(ValueError, match="10, 24, 3, 3"):
+    with pytest.raises(DataError, match="10, 24, 3, 3"):
         s.push(beat_time_s=1.0, interval_s=0.5, rotations=rot[:9], root_translation=trans[:9])
-    with pytest.raises(ValueError, match="interval"):
+    with pytest.raises(DataError, match="interval"):
         s.push(beat_time_s=1.0, interval_s=0.0, rotations=rot, root_translation=trans)
     bad = rot.copy()
     bad[0, 0, 0, 0] = np.nan
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(DataError, match="NaN"):
         s.push(beat_time_s=1.0, interval_s=0.5, rotations=bad, root_translation=trans)
 
 

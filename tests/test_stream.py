@@ -31,6 +31,7 @@ RATE_HZ = 50.0
 class FakeBeat:
     def __init__(self, rotations, root_translation):
         self.rotations, self.root_translation = rotations, root_translation
+        self.positions = None  # the scheduler computes them
 
 
 class FakeGenerator:
@@ -45,6 +46,11 @@ class FakeGenerator:
         trans = np.tile([0.0, 0.9, 0.0], (2, 1))
         self.seed_poses = {s: (rot, trans) for s in self.styles}
         self.calls: list[tuple[np.ndarray, float]] = []
+
+    def start_pose(self, style: str, seed: int = 0):
+        rot, trans = self.seed_poses[style]
+        k = int(np.random.default_rng(seed).integers(rot.shape[0]))
+        return rot[k], trans[k]
 
     def init(self, style: str, seed: int = 0) -> dict:
         return {"style": style, "seed": seed, "beats": 0}
@@ -275,7 +281,7 @@ def test_each_beat_reaches_the_scheduler_ahead_of_playback_and_moves_the_poses_a
     config = PerformanceConfig(style="cha-cha")
     gen = FakeGenerator()
     fc = gen.feature_config
-    trk = OnlineBeatTracker(fc, activation="onset", lead_frames=round(config.lead_s * fc.fps))
+    trk = config.tracker(fc, activation="onset")
     perf = Performance(ArraySource(music(duration_s=8.0).y, sr=SR, fast=True), gen, [], tracker=trk, config=config)
     pushed, push = [], perf.scheduler.push
 
@@ -360,9 +366,9 @@ def test_control_loop_emits_every_tick_up_to_a_time_and_marks_beats():
     loop = ControlLoop(sched, [sink], rate_hz=100.0)
     assert loop.run_until(0.5) == 51
     assert loop.run_until(0.5) == 0
-    with pytest.raises(ValueError, match="200"):
+    with pytest.raises(ConfigError, match="200"):
         ControlLoop(sched, [], rate_hz=400.0)
-    with pytest.raises(ValueError, match="1..99"):
+    with pytest.raises(ConfigError, match="1..99"):
         ControlLoop(sched, [], realtime_priority=0)
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mdot_live.audio.synth import beat_grid, click_track, synth_music
+from mdot_live.core.errors import ConfigError
 
 
 def test_beat_grid_constant_and_tempo_map():
@@ -15,7 +16,7 @@ def test_beat_grid_constant_and_tempo_map():
     np.testing.assert_allclose(b, np.arange(0, 3.0, 0.5))
     m = beat_grid([(0.0, 60.0), (2.0, 120.0)], duration_s=4.0)
     np.testing.assert_allclose(m, [0.0, 1.0, 2.0, 2.5, 3.0, 3.5])
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError, match="tempo must be positive"):
         beat_grid(0.0, duration_s=1.0)
 
 
@@ -51,7 +52,7 @@ def test_synth_is_deterministic_and_rejects_bad_meter():
     b = synth_music(bpm=90.0, duration_s=3.0, seed=5)
     np.testing.assert_array_equal(a.y, b.y)
     assert not np.array_equal(a.y, synth_music(bpm=90.0, duration_s=3.0, seed=6).y)
-    with pytest.raises(ValueError, match="meter"):
+    with pytest.raises(ConfigError, match="meter"):
         synth_music(meter=5)
 
 

@@ -174,8 +174,8 @@ class Trainer:
         """Start a share ``seed_replay`` of the windows from generated end poses of their style.
 
         Live, the decoder goes on from its own poses for a whole song, while a window otherwise
-        always starts from a real pose; over a song the model's small biases then add up (the
-        seventh round's checkpoints crouched ever deeper, docs/training.md "Eighth round"). A
+        always starts from a real pose; over a song the model's small biases then add up
+        (checkpoints trained without seed replay crouched ever deeper; docs/experiments.md). A
         replayed start is the last pose of a window generated in an earlier step (a replayed
         window's end goes back in, so chains of windows form across steps), and OT then scores what
         the generator does from its own states. Draws are functions of ``(seed, step)`` and of the

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mdot_live.core.errors import AudioError
+from mdot_live.core.errors import AudioError, ConfigError, DataError
 
 __all__ = [
     "FeatureConfig",
@@ -82,11 +82,13 @@ class FeatureConfig:
 
     def __post_init__(self) -> None:
         if self.sr <= 0 or self.hop_length <= 0 or self.n_fft < self.hop_length:
-            raise ValueError(f"bad feature config: sr={self.sr}, hop={self.hop_length}, n_fft={self.n_fft}")
+            raise ConfigError(f"bad feature config: sr={self.sr}, hop={self.hop_length}, n_fft={self.n_fft} "
+                              "(sr and hop_length must be positive, n_fft at least hop_length)")
         if self.delta_width < 2 or self.onset_lag < 1:
-            raise ValueError("delta_width must be >= 2 and onset_lag >= 1")
+            raise ConfigError(f"delta_width must be >= 2 and onset_lag >= 1, got delta_width={self.delta_width}, "
+                              f"onset_lag={self.onset_lag}")
         if self.n_mfcc > self.n_mels:
-            raise ValueError(f"n_mfcc={self.n_mfcc} exceeds n_mels={self.n_mels}")
+            raise ConfigError(f"n_mfcc={self.n_mfcc} exceeds n_mels={self.n_mels}")
 
     @property
     def dim(self) -> int:
@@ -108,11 +110,11 @@ class FeatureConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> "FeatureConfig":
-        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
+        """Inverse of :meth:`to_dict`; unknown keys raise :class:`~mdot_live.core.errors.ConfigError` naming them."""
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:
-            raise ValueError(f"unknown feature config keys: {sorted(unknown)}")
+            raise ConfigError(f"unknown feature config keys: {sorted(unknown)}")
         return cls(**data)
 
 
@@ -170,7 +172,7 @@ def _resample(y: np.ndarray, *, sr: int, target_sr: int) -> np.ndarray:
 
     y = np.asarray(y, dtype=np.float32)
     if y.ndim != 1:
-        raise ValueError(f"expected mono audio of shape (n,), got {y.shape}")
+        raise AudioError(f"expected mono audio of shape (n,), got {y.shape}")
     if sr == target_sr:
         return y
     return librosa.resample(y, orig_sr=sr, target_sr=target_sr).astype(np.float32)
@@ -357,9 +359,11 @@ def beat_features(
     frames = np.asarray(frames, dtype=np.float64)
     beats = np.asarray(beat_times_s, dtype=np.float64).reshape(-1)
     if frames.ndim != 2 or len(frames) == 0:
-        raise ValueError(f"frames must be a non-empty (n_frames, dim) array, got {frames.shape}")
+        raise DataError(f"frames must be a non-empty (n_frames, dim) array, got {frames.shape}")
     if beats.size >= 2 and np.any(np.diff(beats) <= 0):
-        raise ValueError("beat_times_s must be strictly increasing")
+        bad = int(np.flatnonzero(np.diff(beats) <= 0)[0])
+        raise DataError(f"beat_times_s must be strictly increasing (beat {bad + 1} at {beats[bad + 1]:g} s "
+                        f"follows {beats[bad]:g} s)")
     if beats.size < 2:
         return np.zeros((0, frames_per_beat, frames.shape[1]), dtype=np.float32)
     # Knots of the held signal: value frames[k] on [t_k, t_{k+1}); frames[0] before t_0, last after.

@@ -28,7 +28,7 @@ from typing import Iterator
 
 import numpy as np
 
-from mdot_live.core.errors import AudioError
+from mdot_live.core.errors import AudioError, ConfigError
 
 __all__ = [
     "ArraySource",
@@ -163,7 +163,7 @@ class ArraySource(AudioSource):
         if y.ndim != 1:
             raise AudioError(f"{name}: expected mono audio of shape (n,), got {y.shape}")
         if block_frames <= 0:
-            raise ValueError(f"block_frames must be positive, got {block_frames}")
+            raise ConfigError(f"{name}: block_frames must be positive, got {block_frames}")
         self.y = y
         self.sr = int(sr)
         self.block_frames = int(block_frames)
@@ -286,7 +286,7 @@ class MicSource(AudioSource):
                  queue_blocks: int = 64, device_block_s: float = 0.01) -> None:
         super().__init__()
         if queue_blocks < 3:
-            raise ValueError("queue_blocks must be >= 3")
+            raise ConfigError(f"queue_blocks must be >= 3, got {queue_blocks}")
         self.device = device
         self.sr = int(sr)
         self.block_frames = int(block_frames)

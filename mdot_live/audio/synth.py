@@ -10,6 +10,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from mdot_live.core.errors import ConfigError
+
 __all__ = ["SynthMusic", "beat_grid", "click_track", "synth_music"]
 
 # A minor-key loop, one chord per bar: Am, F, C, G (root frequencies in Hz, then the triad's ratios).
@@ -59,7 +61,7 @@ def beat_grid(bpm: float | Sequence[tuple[float, float]], *, duration_s: float, 
     """
     changes = [(0.0, float(bpm))] if np.isscalar(bpm) else [(float(t), float(b)) for t, b in bpm]
     if not changes or any(b <= 0 for _, b in changes):
-        raise ValueError(f"tempo must be positive, got {bpm!r}")
+        raise ConfigError(f"tempo must be positive, got {bpm!r}")
     beats = []
     t = float(start_s)
     while t < duration_s:
@@ -145,9 +147,9 @@ def synth_music(
     SynthMusic
     """
     if meter not in (3, 4):
-        raise ValueError(f"meter must be 3 or 4, got {meter}")
+        raise ConfigError(f"meter must be 3 or 4, got {meter}")
     if duration_s <= 0 or sr <= 0:
-        raise ValueError("duration_s and sr must be positive")
+        raise ConfigError(f"duration_s and sr must be positive, got duration_s={duration_s}, sr={sr}")
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * sr))
     beats = beat_grid(bpm, duration_s=duration_s, start_s=start_s)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mdot_live.audio.features import FeatureConfig, mfcc_basis
-from mdot_live.core.errors import CheckpointError
+from mdot_live.core.errors import CheckpointError, ConfigError
 from mdot_live.core.paths import ASSET_DIR
 
 __all__ = ["BeatActivationEnsemble", "BeatActivationNet", "DEFAULT_BEAT_NETS", "FLUX_BANDS", "INPUT_RECIPES",
@@ -69,7 +69,7 @@ def _flux_basis(config: FeatureConfig) -> np.ndarray:
 def input_dim(inputs: str, config: FeatureConfig) -> int:
     """Number of network inputs of recipe ``inputs`` on frames of ``config``."""
     if inputs not in INPUT_RECIPES:
-        raise ValueError(f"unknown beat network inputs {inputs!r} (known: {sorted(INPUT_RECIPES)})")
+        raise ConfigError(f"unknown beat network inputs {inputs!r} (known: {sorted(INPUT_RECIPES)})")
     return 2 * config.dim + (2 * FLUX_BANDS if inputs == "frames+d2+flux" else 0)
 
 
@@ -213,7 +213,7 @@ class BeatActivationEnsemble:
     def __init__(self, nets) -> None:
         nets = list(nets)
         if not nets:
-            raise ValueError("a beat network ensemble needs at least one network")
+            raise ConfigError("a beat network ensemble needs at least one network, got none")
         if any(n.feature_config != nets[0].feature_config for n in nets):
             raise CheckpointError("beat networks of an ensemble were trained on different feature configs")
         self.nets = nets

@@ -5,7 +5,7 @@ goals are at least half a beat ahead, so a new announcement re-aims the beat aft
 ``time + interval`` of the previous beat: a one-beat-ahead prediction. The tracker's own
 ``interval_s`` makes that prediction noisy (validation songs, against librosa's reference beats:
 sd 27 ms, 69 % within 40 ms); a least-squares line through the last few announced beats predicts
-it better (8 beats: sd 24 ms, 74 %; docs/live.md, seventh round). :class:`BeatGrid` replaces each
+it better (8 beats: sd 24 ms, 74 %; docs/experiments.md). :class:`BeatGrid` replaces each
 announced beat's time and interval by that line's value at the beat and its slope, and starts the
 line afresh where the music does something a line cannot follow: a beat off the line by more than
 ``reset_fraction`` of the interval (a tempo jump, a phase correction of the tracker) or an interval
@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+
+from mdot_live.core.errors import ConfigError
 
 __all__ = ["BeatGrid"]
 
@@ -40,7 +42,7 @@ class BeatGrid:
     def __init__(self, window: int = 8, *, reset_fraction: float = 0.15,
                  interval_range: tuple[float, float] = (0.6, 1.4)) -> None:
         if window < 1:
-            raise ValueError(f"a beat grid needs a window of at least 1 beat, got {window}")
+            raise ConfigError(f"a beat grid needs a window of at least 1 beat, got {window}")
         self.window = int(window)
         self.reset_fraction = float(reset_fraction)
         self.interval_range = interval_range

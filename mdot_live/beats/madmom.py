@@ -63,7 +63,7 @@ def madmom_online_beats(*, y: np.ndarray, sr: int, origin: str = "online") -> li
     from madmom.features.beats import DBNBeatTrackingProcessor, RNNBeatProcessor
 
     if origin not in ("online", "offline"):
-        raise ValueError(f"origin must be 'online' or 'offline', got {origin!r}")
+        raise ConfigError(f"origin must be 'online' or 'offline', got {origin!r}")
     signal = madmom.audio.signal.Signal(np.asarray(y, dtype=np.float32), sample_rate=sr)
     act = RNNBeatProcessor(online=True, origin=origin)(signal)
     dbn = DBNBeatTrackingProcessor(fps=100, online=True)

@@ -40,9 +40,9 @@ def offline_beats(
     import librosa
 
     if y is None and path is None:
-        raise ValueError("offline_beats needs y and sr, or path")
+        raise AudioError("offline_beats needs y and sr, or path: no audio given")
     if y is not None and sr is None:
-        raise ValueError("offline_beats: sr is required with y")
+        raise AudioError("offline_beats: sr is required with y")
     cache_file = None
     if path is not None:
         path = Path(path)

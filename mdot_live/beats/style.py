@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mdot_live.core.errors import ConfigError
+
 __all__ = ["STYLE_MISS_PROBABILITY", "STYLE_PRIOR_OCTAVES", "style_guess", "style_tracker_settings"]
 
 
@@ -30,7 +32,7 @@ def style_tracker_settings(beat_interval_s: float) -> dict:
         and ``miss_probability`` = :data:`STYLE_MISS_PROBABILITY`.
     """
     if not np.isfinite(beat_interval_s) or beat_interval_s <= 0:
-        raise ValueError(f"beat_interval_s must be a positive number of seconds, got {beat_interval_s!r}")
+        raise ConfigError(f"beat_interval_s must be a positive number of seconds, got {beat_interval_s!r}")
     return {"tempo_prior_bpm": 60.0 / float(beat_interval_s), "tempo_prior_octaves": STYLE_PRIOR_OCTAVES,
             "miss_probability": STYLE_MISS_PROBABILITY}
 

@@ -32,7 +32,7 @@ class TempoPhaseFilter:
         tempo_prior_bpm: float | None = None,
         tempo_prior_octaves: float = 1.0,
         miss_probability: float = 0.0,
-        surprise_threshold: float | None = None,
+        surprise_threshold: float = 0.5,
         weak_miss_probability: float = 0.0,
         weak_peak: float = 0.4,
         weak_window_s: float = 2.0,
@@ -88,7 +88,7 @@ class TempoPhaseFilter:
         # The uniform jump re-phases the filter. Gated by surprise (an activation peak where the
         # prediction puts little beat probability), it follows a tempo change but does not let a
         # weak, sparse passage pull the filter to another period (the bar's, 3/2 of the beat).
-        if self.surprise_threshold is None or act * (1.0 - float(new @ self.beat_weight)) > self.surprise_threshold:
+        if act * (1.0 - float(new @ self.beat_weight)) > self.surprise_threshold:
             new = (1.0 - self.jump) * new + self.jump / self.n_states
         self._recent[self._n % len(self._recent)] = act
         self._n += 1

@@ -53,8 +53,12 @@ from mdot_live.beats.activation import BeatActivationEnsemble, BeatActivationNet
 from mdot_live.beats.meter import MeterGuess
 from mdot_live.beats.style import style_guess
 from mdot_live.beats.tempo import TempoPhaseFilter
+from mdot_live.core.errors import ConfigError, DataError
 
 __all__ = ["BeatEvent", "MIN_MUSIC_BEATS", "OnlineBeatTracker", "heard_beats"]
+
+WEAK_MISS_PROBABILITY = 0.8
+"""Missed-beat probability the tracker's filter rises towards in a weak passage (see ``weak_peak``)."""
 
 
 @dataclass(frozen=True)
@@ -107,34 +111,29 @@ class OnlineBeatTracker:
         Activation peak (0..1) for a predicted beat to count as heard; with fewer than 2 of the
         last 3 heard the tracker is in its "no beat" state and withholds events.
     late_frames : int
-        When the most probable state jumps across its beat (it was at most this many frames
-        before it and is now at most this many after), the beat is announced late instead of
+        A beat the most probable state passed at most this many frames ago without announcing it
+        (it jumped across the beat), whatever the state before it, is announced late instead of
         dropped.
-    late_any : bool
-        Announce late any beat the most probable state passed at most ``late_frames`` ago and that
-        was not announced, whatever the state before it (default; False: only when that state was
-        within ``lead_frames + late_frames`` of its own beat, as shipped before the fourth round).
     miss_probability : float
         Probability that the activation misses a beat (beat states then emit like non-beat
         ones): above 0 a sparse activation, where only some beats are heard, pulls the tempo
         less towards the slowest period that fits the heard ones.
-    surprise_threshold : float or None
+    surprise_threshold : float
         The uniform jump (``jump_probability``) applies only in frames whose activation is a
-        surprise, ``a_t (1 - P(beat state | past)) > surprise_threshold`` (default 0.5, fifth
-        round): a tempo change is followed, a weak passage does not re-phase the filter. None:
-        every frame (as before the fifth round).
-    weak_miss_probability, weak_peak : float
-        In a weak passage the missed-beat probability rises to ``weak_miss_probability``:
-        ``m_t = max(miss_probability, weak_miss_probability * max(0, 1 - peak_t / weak_peak))``
-        with ``peak_t`` the largest activation of the last 2 s (defaults 0.8 and 0.4, fifth
-        round; ``weak_miss_probability=0`` switches it off).
-    soft_window_frames : float or None
+        surprise, ``a_t (1 - P(beat state | past)) > surprise_threshold`` (default 0.5): a tempo
+        change is followed, a weak passage does not re-phase the filter.
+    weak_peak : float
+        In a weak passage the missed-beat probability rises towards :data:`WEAK_MISS_PROBABILITY`:
+        ``m_t = max(miss_probability, WEAK_MISS_PROBABILITY * max(0, 1 - peak_t / weak_peak))``
+        with ``peak_t`` the largest activation of the last 2 s (default 0.4).
+    soft_window_frames : float
         An event's ``time_s`` and ``interval_s`` are the posterior means over the states whose
-        nearest beat lies within this many frames of the most probable state's (default 4, sixth
-        round), so they are not quantised to the frame grid; when that would not come after the
-        previous event's time, the most probable state's frame is used. None: the most probable
-        state's beat frame and interval (before the sixth round). Which frame announces a beat,
-        and everything the tracker keeps, are the same either way.
+        nearest beat lies within this many frames of the most probable state's (default 4), so
+        they are not quantised to the frame grid; when that would not come after the previous
+        event's time, the most probable state's frame is used. Which frame announces a beat, and
+        everything the tracker keeps, do not depend on it.
+
+    How the filter settings were chosen: docs/experiments.md ("Beat tracker").
 
     Examples
     --------
@@ -162,26 +161,22 @@ class OnlineBeatTracker:
         min_peak: float = 0.05,
         late_frames: int = 3,
         latency_s: float | None = None,
-        late_any: bool = True,
-        surprise_threshold: float | None = 0.5,
-        weak_miss_probability: float = 0.8,
+        surprise_threshold: float = 0.5,
         weak_peak: float = 0.4,
-        soft_window_frames: float | None = 4.0,
+        soft_window_frames: float = 4.0,
     ) -> None:
         if onset_fps is not None and feature_config is not None:
-            raise ValueError("give feature_config or onset_fps, not both")
+            raise ConfigError("give feature_config or onset_fps, not both")
         if lead_frames < 0:
-            raise ValueError(f"lead_frames must be >= 0, got {lead_frames}")
+            raise ConfigError(f"lead_frames must be >= 0, got {lead_frames}")
         if not 0.0 <= miss_probability < 1.0:
-            raise ValueError(f"miss_probability must be in [0, 1), got {miss_probability}")
-        if not 0.0 <= weak_miss_probability < 1.0:
-            raise ValueError(f"weak_miss_probability must be in [0, 1), got {weak_miss_probability}")
-        if surprise_threshold is not None and not 0.0 <= surprise_threshold < 1.0:
-            raise ValueError(f"surprise_threshold must be None or in [0, 1), got {surprise_threshold}")
+            raise ConfigError(f"miss_probability must be in [0, 1), got {miss_probability}")
+        if surprise_threshold is None or not 0.0 <= surprise_threshold < 1.0:
+            raise ConfigError(f"surprise_threshold must be in [0, 1), got {surprise_threshold}")
         if not weak_peak > 0.0:
-            raise ValueError(f"weak_peak must be > 0, got {weak_peak}")
-        if soft_window_frames is not None and not soft_window_frames >= 0.0:
-            raise ValueError(f"soft_window_frames must be None or >= 0, got {soft_window_frames}")
+            raise ConfigError(f"weak_peak must be > 0, got {weak_peak}")
+        if soft_window_frames is None or not soft_window_frames >= 0.0:
+            raise ConfigError(f"soft_window_frames must be >= 0, got {soft_window_frames}")
         self.feature_config = feature_config if onset_fps is None else None
         if onset_fps is None and self.feature_config is None:
             self.feature_config = FeatureConfig()
@@ -193,9 +188,10 @@ class OnlineBeatTracker:
         elif activation == "onset":
             self._net = None
         else:
-            raise ValueError(f"unknown activation {activation!r} (use 'net' with frames, or 'onset')")
+            raise ConfigError(f"unknown activation {activation!r} (use 'net' with frames, or 'onset')")
         if self._net is not None and self._net.feature_config != self.feature_config:
-            raise ValueError("the beat network was trained on a different feature config")
+            raise ConfigError(f"the beat network was trained on a different feature config "
+                              f"({self._net.feature_config}) than the tracker's ({self.feature_config})")
         self._onset = OnsetActivation(self.fps)
         self._filter = TempoPhaseFilter(
             fps=self.fps,
@@ -207,15 +203,14 @@ class OnlineBeatTracker:
             miss_probability=miss_probability,
             tempo_prior_bpm=tempo_prior_bpm,
             tempo_prior_octaves=tempo_prior_octaves,
-            surprise_threshold=surprise_threshold,
-            weak_miss_probability=weak_miss_probability,
+            surprise_threshold=float(surprise_threshold),
+            weak_miss_probability=WEAK_MISS_PROBABILITY,
             weak_peak=weak_peak,
         )
         self.lead_frames = int(lead_frames)
         self.min_peak = float(min_peak)
         self.late_frames = int(late_frames)
-        self.late_any = bool(late_any)
-        self.soft_window_frames = None if soft_window_frames is None else float(soft_window_frames)
+        self.soft_window_frames = float(soft_window_frames)
         # Frame k is stamped at the end of its window: a beat first shows in the frame stamped up to
         # one hop after it, so on average half a frame earlier than the stamp.
         self.latency_s = 0.5 / self.fps if latency_s is None else float(latency_s)
@@ -236,7 +231,6 @@ class OnlineBeatTracker:
         self.n_frames = 0
         self._act_hist = np.zeros(8)  # recent activations, newest last
         self._last_beat_frame = -(10**9)
-        self._prev_to_go = 10**9
         self._pending_check: list[int] = []  # internal beat frames awaiting their salience
         self._salience = 0.0
         self._heard: list[bool] = []  # of the last predicted beats
@@ -289,7 +283,7 @@ class OnlineBeatTracker:
     def push_audio(self, block: np.ndarray) -> list[BeatEvent]:
         """Feed mono audio at ``feature_config.sr`` (any block size)."""
         if self.feature_config is None:
-            raise ValueError("push_audio needs a tracker built on feature frames, not onset values")
+            raise ConfigError("push_audio needs a tracker built on feature frames, not onset values (onset_fps)")
         if self._features is None:
             self._features = StreamingFeatures(self.feature_config)
         return self.push(self._features.push(block))
@@ -306,7 +300,7 @@ class OnlineBeatTracker:
         if self.feature_config is not None:
             dim = self.feature_config.dim
             if values.ndim != 2 or (len(values) and values.shape[1] != dim):
-                raise ValueError(f"expected feature frames of shape (n, {dim}), got {values.shape}")
+                raise DataError(f"expected feature frames of shape (n, {dim}), got {values.shape}")
             if len(values) == 0:
                 return []
             c = self.feature_config
@@ -317,7 +311,7 @@ class OnlineBeatTracker:
             chroma = values[:, 2 * c.n_mfcc : 2 * c.n_mfcc + c.n_chroma]
         else:
             if values.ndim != 1:
-                raise ValueError(f"expected onset values of shape (n,), got {values.shape}")
+                raise DataError(f"expected onset values of shape (n,), got {values.shape}")
             onset = values
             act = self._onset.push(onset)
             silent = onset <= 1e-6
@@ -352,10 +346,9 @@ class OnlineBeatTracker:
                 self._salience = 0.0
                 self._heard = []
         to_go, interval = self._filter.next_beat()
-        prev_to_go, self._prev_to_go = self._prev_to_go, to_go
         if to_go <= self.lead_frames:
             beat_frame = k + to_go  # the frame whose stamp first follows the beat
-        elif (self.late_any or prev_to_go <= self.lead_frames + self.late_frames) and interval - to_go <= self.late_frames:
+        elif interval - to_go <= self.late_frames:
             # The best state jumped across its beat without passing through the lead window:
             # announce that beat late rather than drop it.
             beat_frame = k - (interval - to_go)
@@ -372,10 +365,9 @@ class OnlineBeatTracker:
         if not self.has_beat:
             return None
         beat_at, interval_at = float(beat_frame), float(interval)
-        if self.soft_window_frames is not None:
-            to_beat, mean_interval = self._filter.mean_beat_near(beat_frame - k, self.soft_window_frames)
-            if np.isfinite(mean_interval) and (k + to_beat + 1) / self.fps - self.latency_s > self._last_time_s:
-                beat_at, interval_at = k + to_beat, mean_interval
+        to_beat, mean_interval = self._filter.mean_beat_near(beat_frame - k, self.soft_window_frames)
+        if np.isfinite(mean_interval) and (k + to_beat + 1) / self.fps - self.latency_s > self._last_time_s:
+            beat_at, interval_at = k + to_beat, mean_interval
         time_s = (beat_at + 1) / self.fps - self.latency_s
         self._last_time_s = time_s
         return BeatEvent(

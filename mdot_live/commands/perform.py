@@ -80,7 +80,6 @@ def run(args: argparse.Namespace) -> int:
 
     shutdown.check()  # a stop from the first line on (the CLI routes SIGINT and SIGTERM to it)
     from mdot_live.audio import sources as audio_in
-    from mdot_live.beats.tracker import OnlineBeatTracker
     from mdot_live.core.checks import check_output
     from mdot_live.live.control_loop import MAX_RATE_HZ
     from mdot_live.core.errors import ConfigError
@@ -160,8 +159,7 @@ def run(args: argparse.Namespace) -> int:
                                **({} if args.beat_grid is None else {"beat_grid": args.beat_grid}))
     status = StatusLine(enabled=not args.quiet)
     fc = gen.feature_config
-    tracker = OnlineBeatTracker(fc, activation=args.tracker,
-                                lead_frames=max(1, int(round(config.lead_s * fc.fps))))
+    tracker = config.tracker(fc, activation=args.tracker)
     perf = Performance(source, gen, sinks, config=config, tracker=tracker, style_hint=style_hint, status=status)
     print(f"mdot perform: {source.name} -> {', '.join(outputs)}"
           f"{' (fast)' if args.fast else ''}; checkpoint {gen.source}; beat lock {'on' if config.beat_lock else 'off'}"

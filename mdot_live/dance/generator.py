@@ -26,6 +26,7 @@ from mdot_live.core.errors import CheckpointError, ConfigError, DataError
 from mdot_live.dance.model import MDOTGenerator, ModelConfig, ModelState
 from mdot_live.core.motion import Motion
 from mdot_live.core.paths import ASSET_DIR
+from mdot_live.core.skeleton import forward_kinematics
 from mdot_live.dance.posture import DEFAULT_GROUNDING, StylePosture, stabilise_beat
 
 __all__ = ["DEFAULT_CHECKPOINT", "GeneratedBeat", "GeneratorState", "Generator", "retime_beats"]
@@ -38,10 +39,12 @@ DEFAULT_CHECKPOINT = ASSET_DIR / "mdot_default.pt"
 
 @dataclass
 class GeneratedBeat:
-    """The poses of one coming inter-beat interval: ``rotations (10, 24, 3, 3)``, ``root_translation (10, 3)`` m."""
+    """The poses of one coming inter-beat interval: ``rotations (10, 24, 3, 3)``, ``root_translation (10, 3)`` m,
+    and their joint positions ``(10, 24, 3)`` m (computed once, here; the scheduler reads them)."""
 
     rotations: np.ndarray
     root_translation: np.ndarray
+    positions: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -157,11 +160,13 @@ class Generator:
         rot_np, trans_np = rot[0].numpy().astype(np.float32), trans[0].numpy().astype(np.float32)
         posture = self.posture.get(self.styles[state.style_id])
         if posture is not None:
-            rot_np, trans_np = stabilise_beat(rot_np, trans_np, posture, grounding=self.grounding,
-                                              offsets=self.rest_offsets)
+            rot_np, trans_np, positions = stabilise_beat(rot_np, trans_np, posture, grounding=self.grounding,
+                                                         offsets=self.rest_offsets)
             model_state = replace(model_state, rotations=torch.from_numpy(rot_np[-1:].copy()),
                                   root_translation=torch.from_numpy(trans_np[-1:].copy()))
-        beat = GeneratedBeat(rotations=rot_np, root_translation=trans_np)
+        else:
+            positions, _ = forward_kinematics(rot_np.astype(np.float64), trans_np.astype(np.float64), self.rest_offsets)
+        beat = GeneratedBeat(rotations=rot_np, root_translation=trans_np, positions=positions)
         return beat, GeneratorState(model=model_state, style_id=state.style_id, seed=state.seed,
                                     beats=state.beats + 1)
 

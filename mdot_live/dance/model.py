@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mdot_live.core import rotations as R
+from mdot_live.core.errors import ConfigError
 from mdot_live.core.skeleton import NUM_JOINTS
 
 __all__ = ["ModelConfig", "ModelState", "MDOTGenerator", "heading_frame", "yaw_matrix", "POSE_DIM"]
@@ -60,9 +61,11 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         if self.context_cell not in ("gru", "lstm"):
-            raise ValueError(f"context_cell must be 'gru' or 'lstm', got {self.context_cell!r}")
+            raise ConfigError(f"context_cell must be 'gru' or 'lstm', got {self.context_cell!r}")
         if self.music_dim <= 0 or self.frames_per_beat <= 0 or self.num_styles <= 0:
-            raise ValueError(f"invalid model sizes: {self}")
+            raise ConfigError(f"invalid model sizes (music_dim, frames_per_beat and num_styles must be positive): "
+                              f"music_dim={self.music_dim}, frames_per_beat={self.frames_per_beat}, "
+                              f"num_styles={self.num_styles}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -72,7 +75,7 @@ class ModelConfig:
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:
-            raise ValueError(f"unknown model config key(s): {', '.join(sorted(unknown))}")
+            raise ConfigError(f"unknown model config key(s): {', '.join(sorted(unknown))}")
         return cls(**data)
 
 

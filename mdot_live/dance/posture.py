@@ -3,8 +3,8 @@
 The generator integrates residual updates of the root's rotation and height, and it was trained on
 2-beat windows that start from real poses, so over a whole song both drift: the pelvis height
 random-walks (the figure floated 0.8 m above the floor in a 30 s demo) and about 3 % of the
-frames of the model shipped before this fix leaned more than 72 degrees from upright, some upside
-down, where the data never leans more than 69 (docs/training.md, "Fourth round"). After each
+frames of an earlier model leaned more than 72 degrees from upright, some upside down, where the
+data never leans more than 69 (docs/experiments.md). After each
 generated beat,
 :func:`stabilise_beat`
 
@@ -30,7 +30,7 @@ from mdot_live.core.skeleton import JOINT_INDEX, forward_kinematics
 __all__ = ["DEFAULT_GROUNDING", "StylePosture", "foot_height_m", "root_tilt_deg", "stabilise_beat"]
 
 DEFAULT_GROUNDING = 0.25
-"""Share of a beat's floor offset corrected per beat (0: off); chosen in docs/training.md, "Fourth round"."""
+"""Share of a beat's floor offset corrected per beat (0: off); how it was chosen: docs/experiments.md."""
 
 _FEET = [JOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 _UP = np.array([0.0, 1.0, 0.0])
@@ -57,10 +57,12 @@ def root_tilt_deg(root_rotations: np.ndarray) -> np.ndarray:
 
 def stabilise_beat(rotations: np.ndarray, root_translation: np.ndarray, posture: StylePosture, *,
                    grounding: float = DEFAULT_GROUNDING,
-                   offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One beat's poses ``(K, 24, 3, 3)``, ``(K, 3)`` kept upright and near the floor (module docstring).
 
-    Returns new arrays (float32); the inputs are not changed.
+    Returns new arrays ``(rotations, root_translation)`` (float32) and the joint positions
+    ``(K, 24, 3)`` of the returned poses (metres, float64: the beat's one forward kinematics, which
+    the scheduler's beat lock reads too); the inputs are not changed.
     """
     rot = np.array(rotations, dtype=np.float64)
     trans = np.array(root_translation, dtype=np.float64)
@@ -73,7 +75,10 @@ def stabilise_beat(rotations: np.ndarray, root_translation: np.ndarray, posture:
         norm = np.linalg.norm(axis, axis=-1, keepdims=True)
         axis = np.where(norm > 1e-9, axis / np.maximum(norm, 1e-12), [1.0, 0.0, 0.0])  # upside down: any
         rot[over, 0] = R.axis_angle_to_matrix(axis * excess[over, None]) @ rot[over, 0]
+    positions, _ = forward_kinematics(rot, trans, offsets)
     if grounding > 0:
-        lowest = foot_height_m(rot, trans, offsets)
-        trans[:, 1] += grounding * (posture.foot_height_m - float(lowest.mean())) * ramp
-    return rot.astype(np.float32), trans.astype(np.float32)
+        lowest = positions[..., _FEET, 1].min(-1)
+        lift = grounding * (posture.foot_height_m - float(lowest.mean())) * ramp
+        trans[:, 1] += lift
+        positions[..., 1] += lift[:, None]  # the root moves every joint alike
+    return rot.astype(np.float32), trans.astype(np.float32), positions

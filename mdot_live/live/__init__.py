@@ -9,6 +9,7 @@ import lazy_loader
 __getattr__, __dir__, __all__ = lazy_loader.attach(
     __name__,
     submod_attrs={
+        "timing": ["AnnouncedBeat", "BeatTiming", "lead_frames"],
         "clock": [
             "N_COUNTERS", "SlotWriter", "clock_main", "error_message", "run_clock", "set_realtime_priority",
             "wait_for_bell",

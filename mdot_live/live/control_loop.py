@@ -130,16 +130,16 @@ class ControlLoop:
     def __init__(self, scheduler: Scheduler, sinks: list, *, rate_hz: float = 50.0,
                  realtime_priority: int | None = None, lead_s: float = 0.0) -> None:
         if not 0 < rate_hz <= MAX_RATE_HZ:
-            raise ValueError(f"control rate must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
+            raise ConfigError(f"control rate (rate_hz) must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
         self.scheduler = scheduler
         self.sinks = list(sinks)
         self.rate_hz = float(rate_hz)
         if realtime_priority is not None and not 1 <= realtime_priority <= 99:
-            raise ValueError(f"real-time priority must be 1..99, got {realtime_priority}")
+            raise ConfigError(f"real-time priority (realtime_priority) must be 1..99, got {realtime_priority}")
         self.realtime_priority = realtime_priority
         self.period_s = 1.0 / self.rate_hz
         if not 0.0 <= lead_s <= 0.5:
-            raise ValueError(f"control lead must be in [0, 0.5] s, got {lead_s}")
+            raise ConfigError(f"control lead (lead_s) must be in [0, 0.5] s, got {lead_s}")
         self.lead_s = float(lead_s)
         self.stats = ControlStats()
         self.end_s: float | None = None  # real time: no tick after this stream time (the music's end)

@@ -36,10 +36,10 @@ import numpy as np
 
 from mdot_live.core import shutdown
 from mdot_live.audio.sources import AudioSource
-from mdot_live.beats.grid import BeatGrid
 from mdot_live.live.control_loop import ControlLoop
 from mdot_live.core.errors import AudioError, ConfigError
 from mdot_live.live.scheduler import Scheduler
+from mdot_live.live.timing import BeatTiming, lead_frames
 
 __all__ = ["BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
            "STYLE_DECISION_BEATS"]
@@ -78,13 +78,13 @@ class PerformanceConfig:
         than this costs no tick, one up to a period longer a pose handed over late). The same in
         fast mode, so both dance alike. Its cost: what the audio tells (an early or late beat, a
         tempo change, beats resuming) reaches the poses this long after it is heard (the fade to
-        idle when beats stop is timed on the stream clock: unchanged). 80 ms since the sixth
-        round (40 before: the live process's 42-89 ms stalls cost ticks; docs/live.md).
+        idle when beats stop is timed on the stream clock: unchanged). 80 ms: at 40 the live
+        process's 42-89 ms stalls cost ticks (docs/experiments.md).
     beat_grid : int
         Announced beats a least-squares beat grid is fitted through (:class:`~mdot_live.beats.grid.
         BeatGrid`); the model, the music slices and the scheduler get the grid's times and
-        intervals, steadier than the tracker's own (seventh round, docs/live.md). 0: the
-        tracker's beats as announced.
+        intervals, steadier than the tracker's own (docs/live.md). 0: the tracker's beats as
+        announced.
     """
 
     style: str = "auto"
@@ -103,6 +103,14 @@ class PerformanceConfig:
         if not 0.0 <= self.queue_lead_s < self.lead_s:
             raise ConfigError(f"queue_lead_s {self.queue_lead_s:g} s must be at least 0 and below the announcement "
                               f"lead_s {self.lead_s:g} s (a beat's poses are queued after it is announced)")
+
+    def tracker(self, feature_config, **kwargs):
+        """The online beat tracker of a performance with these settings: it announces each beat
+        ``lead_s`` ahead (:func:`mdot_live.live.timing.lead_frames`); ``kwargs`` go to
+        :class:`~mdot_live.beats.tracker.OnlineBeatTracker` (``activation=``, say)."""
+        from mdot_live.beats.tracker import OnlineBeatTracker
+
+        return OnlineBeatTracker(feature_config, lead_frames=lead_frames(self.lead_s, feature_config.fps), **kwargs)
 
 
 @dataclass
@@ -240,11 +248,9 @@ class Performance:
             raise ConfigError(f"unknown style {self.config.style!r}; the generator knows "
                               f"{', '.join(generator.styles)} (or auto)")
         if tracker is None:
-            from mdot_live.beats.tracker import OnlineBeatTracker
-
-            tracker = OnlineBeatTracker(fc, lead_frames=max(1, int(round(self.config.lead_s * fc.fps))))
+            tracker = self.config.tracker(fc)
         self.tracker = tracker
-        self.grid = BeatGrid(self.config.beat_grid) if self.config.beat_grid else None
+        self.timing = BeatTiming(self.config.beat_grid)
         self.style_hint = style_hint
         self.status = status
         self.feature_fps = fc.fps
@@ -259,16 +265,15 @@ class Performance:
         self.style: str | None = None
         self.style_note = ""
         self._state = None
-        self._prev_beat_s: float | None = None
         self._events_seen = 0
 
     def _start_pose(self, style: str | None):
-        poses = getattr(self.generator, "seed_poses", None)
-        if not poses:
-            return None, (0.0, 0.0, 0.0)
-        rot, trans = poses[style] if style in poses else next(iter(poses.values()))
-        k = int(np.random.default_rng(self.config.seed).integers(rot.shape[0]))
-        return np.asarray(rot[k], dtype=np.float64), np.asarray(trans[k], dtype=np.float64)
+        """The idle pose before the first beat: the generator's start pose for this seed
+        (:meth:`~mdot_live.dance.generator.Generator.start_pose`, the pose the dance then starts
+        from), of ``style`` or, while the style is not known yet, of the generator's first style."""
+        rot, trans = self.generator.start_pose(style if style is not None else self.generator.styles[0],
+                                               self.config.seed)
+        return np.asarray(rot, dtype=np.float64), np.asarray(trans, dtype=np.float64)
 
     # ------------------------------------------------------------------ style
 
@@ -311,41 +316,36 @@ class Performance:
         history.append(frames)
         for ev in events:
             self._events_seen += 1
-            tracked_s = ev.time_s
-            if self.grid is not None:
-                t, interval = self.grid.update(ev.time_s, ev.interval_s)
-                ev = replace(ev, time_s=t, interval_s=interval)
+            beat_time = self.timing.announce(ev.time_s, ev.interval_s)
+            ev = replace(ev, time_s=beat_time.time_s, interval_s=beat_time.interval_s)
             if self._state is None:
                 style = self._choose_style()
                 if style is None:
-                    self._prev_beat_s = ev.time_s
                     continue
                 self.style = style
                 self._state = self.generator.init(style, self.config.seed)
-            music = self._music_slice(ev.time_s, ev.interval_s, history)
+            music = self._music_slice(history)
             s0 = time.perf_counter()
             beat, self._state = self.generator.step(self._state, music, ev.interval_s)
             step_ms = (time.perf_counter() - s0) * 1e3
             self.step_ms.append(step_ms)
             now = self._now_s(block_end_s) + self.control.lead_s  # where playback stands
             j = self.scheduler.push(beat_time_s=ev.time_s, interval_s=ev.interval_s, rotations=beat.rotations,
-                                    root_translation=beat.root_translation, now_s=now)
+                                    root_translation=beat.root_translation, now_s=now,
+                                    positions=beat.positions)
             phase = self.scheduler.beat_phase(j)
             self.control.add_marker(len(self.beats), phase)
             self.beats.append(BeatRecord(
                 index=len(self.beats), time_s=ev.time_s, emitted_s=ev.emitted_s, interval_s=ev.interval_s,
                 confidence=ev.confidence, block_end_s=block_end_s, arrival_s=arrival,
                 features_ms=(t1 - t0) * 1e3, tracker_ms=(t2 - t1) * 1e3, step_ms=step_ms,
-                ready_s=self._now_s(block_end_s), phase=phase, tracked_s=tracked_s))
-            self._prev_beat_s = ev.time_s
+                ready_s=self._now_s(block_end_s), phase=phase, tracked_s=beat_time.tracked_s))
 
-    def _music_slice(self, beat_s: float, interval_s: float, history: FeatureHistory) -> np.ndarray:
-        """Features of ``[previous beat, beat_s)`` resampled to 10 rows (heard frames only)."""
+    def _music_slice(self, history: FeatureHistory) -> np.ndarray:
+        """Features of ``[the beat before, the latest beat)`` resampled to 10 rows (heard frames only)."""
         from mdot_live.audio.features import beat_features
 
-        prev = self._prev_beat_s
-        if prev is None or prev >= beat_s or beat_s - prev > 1.5 * interval_s:
-            prev = beat_s - interval_s  # first beat, or after a break: the last interval's length
+        beat_s, prev = self.timing.latest.time_s, self.timing.music_start_s()
         offset_s = history.first_index / self.feature_fps
         frames = history.frames
         if len(frames) == 0:

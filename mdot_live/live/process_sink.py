@@ -49,7 +49,7 @@ import numpy as np
 
 from mdot_live.live.clock import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, N_COUNTERS, SENT, SEQ, SKIPPED,
                                      TARDY, SlotWriter, clock_main, error_message, ignore_stop_signals, wait_for_bell)
-from mdot_live.core.errors import MdotError
+from mdot_live.core.errors import ConfigError, MdotError
 from mdot_live.core.motion import POSE_ROW
 from mdot_live.core.skeleton import NUM_JOINTS
 
@@ -192,7 +192,7 @@ class ProcessSink:
                  open_timeout_s: float = 120.0, close_timeout_s: float = 60.0, clocked: bool = False,
                  ring_slots: int = 64) -> None:
         if ring_slots < 4:
-            raise ValueError(f"ring_slots must be at least 4, got {ring_slots}")
+            raise ConfigError(f"{name} process: ring_slots must be at least 4, got {ring_slots}")
         self.factory = factory
         self.kwargs = dict(kwargs or {})
         self.name = name

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mdot_live.core import rotations as R
+from mdot_live.core.errors import ConfigError, DataError
 from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
 
 __all__ = ["POSES_PER_BEAT", "Scheduler", "ScheduledPose", "idle_pose", "schedule_offline"]
@@ -194,7 +195,7 @@ class Scheduler:
     # ------------------------------------------------------------------ input (worker thread)
 
     def push(self, *, beat_time_s: float, interval_s: float, rotations: np.ndarray,
-             root_translation: np.ndarray, now_s: float | None = None) -> int:
+             root_translation: np.ndarray, now_s: float | None = None, positions: np.ndarray | None = None) -> int:
         """Queue the key poses of the interval starting at the beat ``beat_time_s``.
 
         Parameters
@@ -208,6 +209,9 @@ class Scheduler:
         now_s : float, optional
             Current stream time (default: the last control tick); beat lock only aims at accents
             that playback can still reach in time.
+        positions : np.ndarray, shape (10, 24, 3), optional
+            The poses' joint positions (metres) where the generator computed them already
+            (:class:`mdot_live.dance.generator.GeneratedBeat`); forward kinematics here otherwise.
 
         Returns
         -------
@@ -218,13 +222,18 @@ class Scheduler:
         root_translation = np.asarray(root_translation, dtype=np.float64)
         n = POSES_PER_BEAT
         if rotations.shape != (n, NUM_JOINTS, 3, 3) or root_translation.shape != (n, 3):
-            raise ValueError(f"a beat needs rotations (10, 24, 3, 3) and root_translation (10, 3), got "
+            raise DataError(f"a beat needs rotations (10, 24, 3, 3) and root_translation (10, 3), got "
                              f"{rotations.shape} and {root_translation.shape}")
         if not (interval_s > 0 and np.isfinite(beat_time_s)):
-            raise ValueError(f"bad beat: time {beat_time_s} s, interval {interval_s} s")
+            raise DataError(f"bad beat: time {beat_time_s} s, interval {interval_s} s")
         if not (np.isfinite(rotations).all() and np.isfinite(root_translation).all()):
-            raise ValueError("a beat's poses contain NaN or infinite values")
-        pos, _ = forward_kinematics(rotations, root_translation)
+            raise DataError("a beat's poses contain NaN or infinite values")
+        if positions is None:
+            pos, _ = forward_kinematics(rotations, root_translation)
+        else:
+            pos = np.asarray(positions, dtype=np.float64)
+            if pos.shape != (n, NUM_JOINTS, 3):
+                raise DataError(f"a beat's joint positions must have shape (10, 24, 3), got {pos.shape}")
         quat = R.matrix_to_quaternion(rotations)
         with self._lock:
             j = self.n_segments
@@ -442,10 +451,10 @@ def schedule_offline(rotations: np.ndarray, root_translation: np.ndarray, beat_t
     beats = np.asarray(beat_times_s, dtype=np.float64).reshape(-1)
     n = rotations.shape[0]
     if beats.shape != (n + 1,) or root_translation.shape[:1] != (n,):
-        raise ValueError(f"{n} segments need {n + 1} beat times and {n} root translation rows, got "
+        raise DataError(f"{n} segments need {n + 1} beat times and {n} root translation rows, got "
                          f"{beats.shape} and {root_translation.shape}")
     if not (fps > 0 and control_rate_hz > 0 and n_frames >= 0):
-        raise ValueError(f"bad frame rate {fps}, control rate {control_rate_hz} or frame count {n_frames}")
+        raise ConfigError(f"bad frame rate {fps}, control rate {control_rate_hz} or frame count {n_frames}")
     sched = Scheduler(beat_lock=beat_lock, idle_rotations=idle_rotations,
                       idle_root_translation=idle_root_translation)
     sub = max(1, int(np.ceil(control_rate_hz / fps - 1e-9)))

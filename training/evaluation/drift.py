@@ -1,8 +1,8 @@
 """Long-song drift of generators: FID on each third of the song, and the pelvis's height over time.
 
 A generator that goes on from its own poses for a whole song can drift away from the data while each
-beat still looks plausible (docs/training.md, "Eighth round": the seventh round's model crouched
-deeper and deeper). This scores the test split's dances of each checkpoint, and its ground truth:
+beat still looks plausible (a model trained without seed replay crouched deeper and deeper over a
+song; docs/experiments.md). This scores the test split's dances of each checkpoint, and its ground truth:
 
 - FID (the evaluation's own: :func:`training.evaluation.evaluate.fid_scores`, same clips and seeds as
   ``mdot eval``, so the whole-song figure equals its table's) on the whole dances and on their first,

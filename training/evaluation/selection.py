@@ -4,9 +4,9 @@ Every ``epoch_NNNN.pt`` of each run dances a fixed set of *training-split* songs
 plays no part), scored with the evaluation's own metrics (:func:`training.evaluation.evaluate.evaluate`: FID
 against the training data, beat matching minus chance, diversity, speed and acceleration against
 the data). The rule: **the lowest style-wise validation FID**, the mean of the per-style FIDs
-(``fid_style_mean``; since the eighth round: the pooled FID, the rule before, compares mixtures of
-the styles and rewards a generator that blends them, docs/training.md; ``--criterion fid`` scores
-as before). The chosen
+(``fid_style_mean``; not the pooled FID, which compares mixtures of the styles and rewards a
+generator that blends them, docs/training.md; ``--criterion fid`` selects by the pooled FID; the
+history: docs/experiments.md). The chosen
 checkpoint is written as ``RUN_DIR/selected.pt`` (an export, no optimiser) with the criterion and
 the table in ``metadata["selection"]``, and the table as ``RUN_DIR/selection.json``.
 
@@ -279,8 +279,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="only checkpoints with at least this fraction of the ground truth's validation "
                              "diversity compete (e.g. 0.9), in a run's selection or the final round")
     parser.add_argument("--criterion", choices=sorted(RULES), default=CRITERION,
-                        help=f"the column the lowest of wins (default {CRITERION}; 'fid': the pooled FID of the "
-                             "rounds before the eighth)")
+                        help=f"the column the lowest of wins (default {CRITERION}; 'fid': the pooled FID over "
+                             "all styles)")
     parser.add_argument("--reuse-scores", action="store_true",
                         help="(runs) pick from the scores each run's selection.json holds instead of scoring again")
     args = parser.parse_args(argv)
