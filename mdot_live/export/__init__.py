@@ -1,15 +1,9 @@
-"""Files out: AIST++ ``.npz``, BVH, and stick-figure videos.
-
-The names below are imported on first use (``lazy_loader``, as librosa does), so importing one
-light module never pulls in torch or librosa."""
+"""Files out: AIST++ ``.npz``, BVH, and stick-figure videos."""
 
 import lazy_loader
 
-__getattr__, __dir__, __all__ = lazy_loader.attach(
-    __name__,
-    submod_attrs={
-        "npz": ["load_npz", "motion_from_aist", "read_npz", "save_npz"],
-        "bvh": ["BVH_EULER_ORDER", "save_bvh"],
-        "video": ["POINT_EDGES", "mux_audio", "project", "render_motions", "render_strip"],
-    },
-)
+__getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={  # imported on first use
+    "npz": ["load_npz", "motion_from_aist", "read_npz", "save_npz"],
+    "bvh": ["BVH_EULER_ORDER", "save_bvh"],
+    "video": ["POINT_EDGES", "mux_audio", "project", "render_motions", "render_strip"],
+})

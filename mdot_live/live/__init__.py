@@ -1,32 +1,26 @@
 """The live performance: its config and pipeline, the scheduler, the control loop, the clocks, the
-sinks (recorder, background, process) and offline dancing timed as live.
-
-The names below are imported on first use (``lazy_loader``, as librosa does), so importing one
-light module never pulls in torch or librosa."""
+sinks (recorder, background, process) and offline dancing timed as live."""
 
 import lazy_loader
 
-__getattr__, __dir__, __all__ = lazy_loader.attach(
-    __name__,
-    submod_attrs={
-        "timing": ["AnnouncedBeat", "BeatTiming", "lead_frames"],
-        "clock": [
-            "N_COUNTERS", "SlotWriter", "clock_main", "error_message", "run_clock", "set_realtime_priority",
-            "wait_for_bell",
-        ],
-        "scheduler": ["POSES_PER_BEAT", "ScheduledPose", "Scheduler", "idle_pose", "schedule_offline"],
-        "control_loop": [
-            "ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "clock_priority",
-            "realtime_refusal", "wake_delay_s",
-        ],
-        "sinks": ["BackgroundSink", "PoseSink"],
-        "recorder": ["Recorder"],
-        "status": ["StatusLine"],
-        "process_sink": ["ProcessSink"],
-        "performance": [
-            "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
-            "STYLE_DECISION_BEATS",
-        ],
-        "offline": ["dance_to_audio", "dance_to_beats"],
-    },
-)
+__getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={  # imported on first use
+    "timing": ["AnnouncedBeat", "BeatTiming", "lead_frames"],
+    "clock": [
+        "N_COUNTERS", "SlotWriter", "clock_main", "error_message", "run_clock", "set_realtime_priority",
+        "wait_for_bell",
+    ],
+    "scheduler": ["POSES_PER_BEAT", "ScheduledPose", "Scheduler", "idle_pose", "schedule_offline"],
+    "control_loop": [
+        "ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "clock_priority",
+        "realtime_refusal", "wake_delay_s",
+    ],
+    "sinks": ["BackgroundSink", "PoseSink"],
+    "recorder": ["Recorder"],
+    "status": ["StatusLine"],
+    "process_sink": ["ProcessSink"],
+    "performance": [
+        "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
+        "STYLE_DECISION_BEATS",
+    ],
+    "offline": ["dance_to_audio", "dance_to_beats"],
+})
