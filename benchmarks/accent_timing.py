@@ -24,7 +24,7 @@ def run(style: str, duration_s: float, gen):
     from beat_lock import Collect, GivenBeats
 
     from mdot_live.audio.sources import ArraySource
-    from mdot_live.commands.perform import demo_music
+    from mdot_live.audio.synth import demo_music
     from mdot_live.core.motion import Motion
     from mdot_live.live.performance import Performance, PerformanceConfig
     from training.evaluation.metrics import beat_matching, beat_matching_chance, dance_beats, joint_positions

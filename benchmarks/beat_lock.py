@@ -143,7 +143,7 @@ def songs(args, sr, gen):
     """(name, style, y, reference beats, note, danced span or None) for every song to score."""
     import yaml
 
-    from mdot_live.commands.perform import DEMO_MUSIC, demo_music
+    from mdot_live.audio.synth import DEMO_MUSIC, demo_music
     from mdot_live.audio.features import load_audio
     from mdot_live.core.paths import CONFIG_DIR, shared_dance_dataset
     from training.data.dataset import danced_span_s

@@ -160,7 +160,7 @@ def main() -> None:
     default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
 
     from mdot_live.audio.sources import ArraySource
-    from mdot_live.commands.perform import demo_music
+    from mdot_live.audio.synth import demo_music
     from mdot_live.live.performance import Performance, PerformanceConfig
 
     gen, label = load_generator(args)

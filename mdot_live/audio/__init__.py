@@ -8,5 +8,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={  # i
         "ArraySource", "AudioSource", "MicSource", "SourceStats", "file_source", "import_sounddevice",
         "output_device_available",
     ],
-    "synth": ["SynthMusic", "beat_grid", "click_track", "synth_music"],
+    "synth": [
+        "DEMO_DEFAULT_STYLE", "DEMO_MUSIC", "SynthMusic", "beat_grid", "click_track", "demo_music", "synth_music",
+    ],
 })

@@ -12,7 +12,7 @@ import numpy as np
 
 from mdot_live.core.errors import ConfigError
 
-__all__ = ["SynthMusic", "beat_grid", "click_track", "synth_music"]
+__all__ = ["DEMO_DEFAULT_STYLE", "DEMO_MUSIC", "demo_music", "SynthMusic", "beat_grid", "click_track", "synth_music"]
 
 # A minor-key loop, one chord per bar: Am, F, C, G (root frequencies in Hz, then the triad's ratios).
 _CHORD_ROOTS_HZ = (110.0, 87.31, 130.81, 98.0)
@@ -226,3 +226,17 @@ def click_track(
         f = 2 * click_hz if accent else click_hz
         _add(y, int(round(b * sr)), 0.8 * env * np.sin(2 * np.pi * f * t))
     return y.astype(np.float32)
+
+
+#: The built-in demo pieces: meter and tempo (BPM) per style, typical of each dance.
+DEMO_MUSIC = {"waltz": (3, 87.0), "tango": (4, 128.0), "cha-cha": (4, 120.0), "rumba": (4, 104.0)}
+DEMO_DEFAULT_STYLE = "cha-cha"
+
+
+def demo_music(style: str, *, duration_s: float, tempo_bpm: float | None, sr: int, seed: int = 0):
+    """The built-in demo piece for a style: ``(SynthMusic, style)`` (auto: the default style)."""
+    style = DEMO_DEFAULT_STYLE if style == "auto" else style
+    meter, bpm = DEMO_MUSIC[style]
+    music = synth_music(bpm=bpm if tempo_bpm is None else tempo_bpm, meter=meter, duration_s=duration_s, sr=sr,
+                        seed=seed, start_s=0.5)
+    return music, style

@@ -15,8 +15,6 @@ from pathlib import Path
 STYLES = ("auto", "waltz", "tango", "cha-cha", "rumba")
 OUTPUTS = ("sim", "robot", "record")
 # Demo music per style: (beats per bar, tempo in BPM), typical ballroom tempi.
-DEMO_MUSIC = {"waltz": (3, 87.0), "tango": (4, 128.0), "cha-cha": (4, 120.0), "rumba": (4, 104.0)}
-DEMO_DEFAULT_STYLE = "cha-cha"
 
 
 def add_perform_arguments(p: argparse.ArgumentParser) -> None:
@@ -64,30 +62,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def demo_music(style: str, *, duration_s: float, tempo_bpm: float | None, sr: int, seed: int = 0):
-    """The built-in demo piece for a style: ``(SynthMusic, style)`` (auto: the default style)."""
-    from mdot_live.audio.synth import synth_music
-
-    style = DEMO_DEFAULT_STYLE if style == "auto" else style
-    meter, bpm = DEMO_MUSIC[style]
-    music = synth_music(bpm=bpm if tempo_bpm is None else tempo_bpm, meter=meter, duration_s=duration_s, sr=sr,
-                        seed=seed, start_s=0.5)
-    return music, style
-
-
 def run(args: argparse.Namespace) -> int:
     from mdot_live.core import shutdown
 
     shutdown.check()  # a stop from the first line on (the CLI routes SIGINT and SIGTERM to it)
     from mdot_live.audio import sources as audio_in
+    from mdot_live.audio.synth import demo_music
+    from mdot_live.commands._sinks import (open_robot_process, open_robot_sink, open_sim_process, open_sim_sink,
+                                           render_recording)
     from mdot_live.core.checks import check_output
-    from mdot_live.live.control_loop import MAX_RATE_HZ
     from mdot_live.core.errors import ConfigError
     from mdot_live.dance.generator import Generator
-    from mdot_live.commands._sinks import open_robot_process, open_robot_sink, open_sim_process, open_sim_sink, render_recording
-    from mdot_live.live.status import StatusLine
-    from mdot_live.live.recorder import Recorder
+    from mdot_live.live.control_loop import MAX_RATE_HZ
     from mdot_live.live.performance import Performance, PerformanceConfig
+    from mdot_live.live.recorder import Recorder
+    from mdot_live.live.status import StatusLine
 
     outputs = args.output or ["sim"]
     if "record" in outputs and args.no_record:
