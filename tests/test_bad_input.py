@@ -160,6 +160,8 @@ CASES = [
     ("perform-record-format", "perform --fast --record {out}/p.mp4", "--record"),
     ("perform-record-unwritable", "perform --fast --record /proc/mdot/p.npz", "/proc/mdot/p.npz"),
     ("perform-record-under-a-file", "perform --fast --record {afile}/p.npz", "afile/p.npz"),
+    ("perform-report-format", "perform --fast --record {out}/p.npz --report {out}/r.txt", "--report"),
+    ("perform-report-unwritable", "perform --fast --record {out}/p.npz --report /proc/mdot/r.json", "/proc/mdot/r.json"),
     ("perform-checkpoint-truncated", "perform --fast --checkpoint {ck_truncated} --record {out}/p.npz",
      "ck_truncated.pt"),
     ("perform-profile-missing", "perform --fast --profile {dir}/none.yaml --record {out}/p.npz", "none.yaml"),

@@ -53,6 +53,9 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracker", choices=("net", "onset"), default="net",
                    help="beat activation: the shipped network (default) or the onset strength alone")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--report", type=Path, default=None, metavar="FILE.json",
+                   help="write the run's figures (style, meter, tempo, first beat and its delay after the music's, "
+                        "latency, jitter, the beats) as JSON")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -72,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
                                            render_recording)
     from mdot_live.core.checks import check_output
     from mdot_live.core.errors import ConfigError
+    from mdot_live.core.jsonfile import write_json
     from mdot_live.dance.generator import Generator
     from mdot_live.live.control_loop import MAX_RATE_HZ
     from mdot_live.live.performance import Performance, PerformanceConfig
@@ -92,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
     _check_numbers(args)
     if not args.no_record:
         check_output(args.record, "--record", suffixes=(".npz",))
+    if args.report is not None:
+        check_output(args.report, "--report", suffixes=(".json",))
     if "sim" in outputs or "robot" in outputs:
         from robot.profile import load_profile
 
@@ -150,12 +156,18 @@ def run(args: argparse.Namespace) -> int:
     fc = gen.feature_config
     tracker = config.tracker(fc, activation=args.tracker)
     perf = Performance(source, gen, sinks, config=config, tracker=tracker, style_hint=style_hint, status=status)
+    if recorder is not None:
+        recorder.extra = perf.recording_keys  # what was heard, beside the motion (asked as the recording closes)
     print(f"mdot perform: {source.name} -> {', '.join(outputs)}"
           f"{' (fast)' if args.fast else ''}; checkpoint {gen.source}; beat lock {'on' if config.beat_lock else 'off'}"
           + ("" if args.fast else f"; clock priority {'SCHED_FIFO ' + str(priority) if priority else 'ordinary'}"))
     shutdown.check()
     report = perf.run()
     print(summary(report))
+    if args.report is not None:
+        first_music = (float(music.beat_times_s[0]), "the demo music's known beats") if args.input == "demo" else (
+            _first_file_beat(args.input) if args.input != "mic" else (None, None))
+        print(f"  report: {write_json(args.report, run_figures(report, args.input, *first_music))}")
     if not report.beats and not report.interrupted:
         print(f"  no beat heard in {source.name} (silence, noise or speech?): the dance stayed idle, as `mdot beats` "
               "and `mdot generate` would find no beat either")
@@ -174,6 +186,52 @@ def run(args: argparse.Namespace) -> int:
         print("mdot perform: interrupted; outputs closed and recording written")
         return 130
     return 0
+
+
+def run_figures(report, input_name: str, first_music_beat_s: float | None = None,
+                first_music_beat_from: str | None = None) -> dict:
+    """The figures of ``--report``: what was heard and danced, and how well it kept time.
+
+    ``first_beat_delay_s``: the first danced beat (the time it was announced for) after the music's
+    first beat (``first_music_beat_s``, from ``first_music_beat_from``; None when not known).
+    Latencies: first pose at the beat's phase minus the predicted beat, ms.
+    """
+    import numpy as np
+
+    def pct(values, q):
+        return float(np.percentile(values, q)) if values.size else None
+
+    lat, step = report.latency_ms(), np.asarray(report.step_ms, dtype=np.float64)
+    first = report.beats[0].time_s if report.beats else None
+    return {
+        "input": input_name, "duration_s": report.duration_s, "interrupted": report.interrupted,
+        "style": report.style, "style_note": report.style_note, "meter": report.meter or None,
+        "tempo_bpm": report.tempo_bpm, "beats_danced": len(report.beats),
+        "first_beat_s": first, "first_music_beat_s": first_music_beat_s,
+        "first_music_beat_from": first_music_beat_from,
+        "first_beat_delay_s": None if first is None or first_music_beat_s is None else first - first_music_beat_s,
+        "latency_p50_ms": pct(lat, 50), "latency_p99_ms": pct(lat, 99),
+        "model_step_p50_ms": pct(step, 50), "model_step_p99_ms": pct(step, 99),
+        "ticks": report.ticks, "underruns": report.underruns, "late_poses": report.late_poses,
+        "jitter_p50_ms": report.jitter_p50_ms, "jitter_p99_ms": report.jitter_p99_ms,
+        "dropped_blocks": report.dropped_blocks, "overflows": report.overflows,
+        "beats": [{"index": b.index, "announced_at_s": b.emitted_s, "beat_s": b.time_s, "interval_s": b.interval_s,
+                   "tracked_s": b.tracked_s, "confidence": b.confidence, "pose_s": b.pose_s,
+                   "latency_ms": None if b.pose_s is None else (b.pose_s - b.time_s) * 1e3} for b in report.beats],
+    }
+
+
+def _first_file_beat(path) -> tuple[float | None, str]:
+    """The first beat of an audio file by librosa's offline tracker (whole file, after the run)."""
+    from mdot_live.core.errors import MdotError
+    from mdot_live.beats.offline import offline_beats
+
+    what = "librosa's offline beats of the file"
+    try:
+        beats = offline_beats(path=path)
+    except MdotError as exc:
+        return None, f"{what}: {exc}"
+    return (float(beats[0]) if len(beats) else None), what
 
 
 def _check_numbers(args) -> None:

@@ -1,9 +1,11 @@
 """The AIST++-style ``.npz`` file of a :class:`~mdot_live.core.motion.Motion` (DESIGN.md):
-``smpl_poses[T,72]`` (axis-angle, radians), ``smpl_trans[T,3]`` (metres) and ``fps``."""
+``smpl_poses[T,72]`` (axis-angle, radians), ``smpl_trans[T,3]`` (metres) and ``fps``, and any
+extra keys the writer adds (``mdot perform``'s recording: docs/live.md)."""
 
 from __future__ import annotations
 
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -16,15 +18,31 @@ from mdot_live.core.skeleton import NUM_JOINTS
 __all__ = ["load_npz", "motion_from_aist", "read_npz", "save_npz"]
 
 
-def save_npz(path: str | Path, motion: Motion) -> Path:
-    """Write ``motion`` as an AIST++-style ``.npz`` (``smpl_poses``, ``smpl_trans``, ``fps``)."""
+_MOTION_KEYS = ("smpl_poses", "smpl_trans", "fps")
+
+
+def save_npz(path: str | Path, motion: Motion, extra: Mapping[str, object] | None = None) -> Path:
+    """Write ``motion`` as an AIST++-style ``.npz`` (``smpl_poses``, ``smpl_trans``, ``fps``).
+
+    ``extra``: more arrays to keep beside them (strings and numbers become 0-d arrays, read back
+    without pickles); AIST++ readers ignore keys they do not know. A name of the motion keys is a
+    ``DataError``.
+    """
     path = Path(path)
+    extra = dict(extra or {})
+    clash = sorted(set(extra) & set(_MOTION_KEYS))
+    if clash:
+        raise DataError(f"{path}: extra key(s) {', '.join(clash)} would replace the motion's own")
+    arrays = {k: np.asarray(v) for k, v in extra.items()}
+    odd = sorted(k for k, v in arrays.items() if v.dtype.hasobject)
+    if odd:
+        raise DataError(f"{path}: extra key(s) {', '.join(odd)} are not plain arrays (they would need pickles)")
     path.parent.mkdir(parents=True, exist_ok=True)
     poses = R.matrix_to_axis_angle(motion.rotations.astype(np.float64)).reshape(motion.num_frames, NUM_JOINTS * 3)
     tmp = path.with_name(path.name + ".part")
     with open(tmp, "wb") as fh:
         np.savez(fh, smpl_poses=poses.astype(np.float32), smpl_trans=motion.root_translation,
-                 fps=np.float32(motion.fps))
+                 fps=np.float32(motion.fps), **arrays)
     tmp.replace(path)  # atomic: a crash never leaves a half-written recording under the real name
     return path
 

@@ -41,8 +41,8 @@ from mdot_live.core.errors import AudioError, ConfigError
 from mdot_live.live.scheduler import Scheduler
 from mdot_live.live.timing import BeatTiming, lead_frames
 
-__all__ = ["BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
-           "STYLE_DECISION_BEATS"]
+__all__ = ["BEAT_TIMES_COLUMNS", "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig",
+           "PerformanceReport", "STYLE_DECISION_BEATS", "beat_times"]
 
 STYLE_DECISION_BEATS = 8
 """With ``style="auto"``, beats the tracker gets to guess the meter before 4/4 is assumed."""
@@ -138,6 +138,17 @@ class BeatRecord:
     pose_s: float | None = None
 
 
+BEAT_TIMES_COLUMNS = ("announced_at_s", "beat_s", "interval_s")
+"""The columns of :func:`beat_times` (and of the recording's ``beat_times``)."""
+
+
+def beat_times(beats: list[BeatRecord]) -> np.ndarray:
+    """The danced beats as an array ``(n_beats, 3)``, columns :data:`BEAT_TIMES_COLUMNS`: when the
+    tracker announced each (``emitted_s``), the time it was announced for as danced (``time_s``,
+    on the beat grid) and its interval, stream seconds."""
+    return np.array([[b.emitted_s, b.time_s, b.interval_s] for b in beats], dtype=np.float64).reshape(-1, 3)
+
+
 @dataclass
 class PerformanceReport:
     """What a performance did: its beats, the control loop's and the source's counters.
@@ -146,6 +157,7 @@ class PerformanceReport:
     there are any (the worst one's underruns, their jitter pooled), else the control thread.
     ``late_poses``: ticks the live process computed a whole period or more after they were due;
     ``stall_max_ms``: its longest wake-up delay (a clocked sink hides one shorter than the lead).
+    ``meter``, ``tempo_bpm``: the tracker's last estimates while it heard a beat (0, NaN: none).
     """
 
     style: str | None
@@ -163,6 +175,12 @@ class PerformanceReport:
     step_ms: list[float] = field(default_factory=list)
     late_poses: int = 0
     stall_max_ms: float = 0.0
+    meter: int = 0
+    tempo_bpm: float = float("nan")
+
+    def beat_times(self) -> np.ndarray:
+        """The danced beats, ``(n_beats, 3)``: :data:`BEAT_TIMES_COLUMNS` (as the recording keeps them)."""
+        return beat_times(self.beats)
 
     def latency_ms(self, beat_times_s: np.ndarray | None = None) -> np.ndarray:
         """Beat-to-first-pose latency per beat, ms: ``pose_s`` minus the beat's time.
@@ -264,6 +282,8 @@ class Performance:
         self.step_ms: list[float] = []
         self.style: str | None = None
         self.style_note = ""
+        self.meter: int | None = None  # the tracker's last estimates while it heard a beat
+        self.tempo_bpm: float | None = None
         self._state = None
         self._events_seen = 0
 
@@ -314,6 +334,8 @@ class Performance:
         events = self.tracker.push(frames)
         t2 = time.perf_counter()
         history.append(frames)
+        self.meter = self.tracker.meter or self.meter
+        self.tempo_bpm = self.tracker.tempo_bpm or self.tempo_bpm
         for ev in events:
             self._events_seen += 1
             beat_time = self.timing.announce(ev.time_s, ev.interval_s)
@@ -441,7 +463,17 @@ class Performance:
             ticks=st.ticks, underruns=underruns, jitter_p50_ms=p50, jitter_p99_ms=p99,
             dropped_blocks=self.source.stats.dropped_blocks, overflows=self.source.stats.overflows,
             blocks=self.source.stats.blocks, interrupted=interrupted, step_ms=list(self.step_ms),
-            late_poses=st.underruns, stall_max_ms=max(st.jitter_s, default=0.0) * 1e3)
+            late_poses=st.underruns, stall_max_ms=max(st.jitter_s, default=0.0) * 1e3,
+            meter=self.meter or 0, tempo_bpm=float(self.tempo_bpm or "nan"))
+
+    def recording_keys(self) -> dict:
+        """What the performance heard, as the recording keeps it beside the motion (docs/live.md):
+        ``style``, ``style_note``, ``meter`` (0: unknown), ``tempo_bpm`` (NaN: none), ``beat_times``
+        (:func:`beat_times`) and ``beat_times_columns``. What is known so far when asked mid-run
+        (the :class:`~mdot_live.live.recorder.Recorder` asks as it closes, an interrupted run too)."""
+        return {"style": self.style or "", "style_note": self.style_note, "meter": np.int64(self.meter or 0),
+                "tempo_bpm": np.float64(self.tempo_bpm or "nan"), "beat_times": beat_times(self.beats),
+                "beat_times_columns": np.array(BEAT_TIMES_COLUMNS)}
 
     def _show_status(self, time_s: float) -> None:
         if self.status is None:

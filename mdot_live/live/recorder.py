@@ -3,11 +3,15 @@
 :class:`Recorder` appends each pose to a raw spill file as it arrives (flushed every second, so an
 interrupted run loses at most that), and on ``close`` writes the AIST++ ``.npz``
 (:func:`mdot_live.export.npz.save_npz`) and optionally a ``.bvh`` (:mod:`mdot_live.export.bvh`).
+The ``.npz`` also keeps the keys its ``extra`` callable gives at close (``mdot perform``: what the
+performance heard, :meth:`mdot_live.live.performance.Performance.recording_keys`).
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -33,10 +37,17 @@ class Recorder:
         (a skipped tick repeats the previous pose, so the file keeps the music's clock).
     bvh_path : str or Path, optional
         Also write a BVH file.
+    extra : callable, optional
+        Asked on close for more keys of the ``.npz`` (a dict of arrays, strings, numbers), so they
+        are what is known when the recording ends, an interrupted one too. May be set after
+        construction (``recorder.extra = performance.recording_keys``). If it fails the motion is
+        still written, without them, and that is said.
     """
 
-    def __init__(self, npz_path: str | Path, *, rate_hz: float, bvh_path: str | Path | None = None) -> None:
+    def __init__(self, npz_path: str | Path, *, rate_hz: float, bvh_path: str | Path | None = None,
+                 extra: Callable[[], dict] | None = None) -> None:
         self.npz_path = Path(npz_path)
+        self.extra = extra
         self.bvh_path = Path(bvh_path) if bvh_path is not None else None
         self.rate_hz = float(rate_hz)
         self.spill_path = self.npz_path.with_name(self.npz_path.name + ".frames")
@@ -90,11 +101,21 @@ class Recorder:
         data = data[: n * POSE_ROW].reshape(n, POSE_ROW)
         rot = data[:, : NUM_JOINTS * 9].reshape(n, NUM_JOINTS, 3, 3)
         self.motion = Motion(rot, data[:, NUM_JOINTS * 9:], self.rate_hz, meta={"source": "mdot perform"})
-        save_npz(self.npz_path, self.motion)
+        save_npz(self.npz_path, self.motion, self._extra_keys())
         if self.bvh_path is not None:
             save_bvh(self.bvh_path, self.motion)
         self.spill_path.unlink(missing_ok=True)
         return self.motion
+
+    def _extra_keys(self) -> dict:
+        if self.extra is None:
+            return {}
+        try:
+            return dict(self.extra())
+        except Exception as exc:  # the motion matters more than its annotations: write it all the same
+            print(f"recorder: {self.npz_path} written without its extra keys ({type(exc).__name__}: {exc})",
+                  file=sys.stderr, flush=True)
+            return {}
 
     def __enter__(self) -> "Recorder":
         return self.open()

@@ -34,6 +34,7 @@ import numpy as np
 
 from mdot_live.beats.level import fix_beat_level
 from mdot_live.core.errors import AudioError, DataError, MdotError
+from mdot_live.core.jsonfile import json_safe
 from mdot_live.audio.features import FeatureConfig, extract_features, load_audio
 from mdot_live.beats.offline import offline_beats
 from mdot_live.core.paths import cache_dir as default_cache_dir
@@ -502,22 +503,6 @@ def prepare_dataset(data_dir: str | Path, cache_dir: str | Path | None = None, *
     tmp.write_text(json.dumps(json_safe(report), indent=1, allow_nan=False))  # NaN is not JSON: null
     tmp.replace(out / "report.json")
     return report
-
-
-def json_safe(value):
-    """``value`` with every NaN or infinite float (numpy's too) replaced by None, so that
-    ``json.dumps(..., allow_nan=False)`` writes standard JSON (``null``, never a bare ``NaN``)."""
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (float, np.floating)):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def _init_worker() -> None:
