@@ -126,3 +126,18 @@ def test_hash_cache_notices_a_changed_file(tmp_path):
     assert file_sha1(f) != h1
     with pytest.raises(DataError, match="not found"):
         file_sha1(tmp_path / "missing.flac")
+
+
+def test_the_beat_networks_folds_refuse_a_clip_in_two_folds(tmp_path):
+    """train_beat_net's GTZAN folds go through check_folds: the same excerpt under two names in two
+    folds stops the training before it starts."""
+    from training.train_beat_net import gtzan_clips
+
+    clips = tmp_path / "gtzan"
+    clips.mkdir()
+    for i in range(4):
+        (clips / f"blues.{i:05d}.flac").write_bytes(f"clip {i}".encode())
+    assert [fold for *_, fold in gtzan_clips(clips)] == [0, 1, 0, 1]
+    (clips / "blues.00004.flac").write_bytes(b"clip 1")   # clip 1 again, dealt to fold 0
+    with pytest.raises(DataError, match="folds 0 and 1|folds 1 and 0"):
+        gtzan_clips(clips)

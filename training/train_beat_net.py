@@ -45,6 +45,7 @@ from mdot_live.beats.offline import offline_beats
 from mdot_live.core.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 from mdot_live.audio.synth import beat_grid, click_track, synth_music  # noqa: E402
 from training.data.dataset import danced_span_s  # noqa: E402
+from training.folds import check_folds  # noqa: E402
 
 N_FOLDS = 2
 
@@ -59,13 +60,16 @@ def gtzan_clips(root: Path) -> list[tuple[str, Path, Path, int]]:
         i = per_genre.get(genre, 0)
         per_genre[genre] = i + 1
         out.append((f.stem, f, f.with_suffix(".beats"), i % N_FOLDS))
+    check_folds([[a for _, a, _, k in out if k == fold] for fold in range(N_FOLDS)])  # a clip in two folds: refused
     return out
 
 
 def dance_songs(root: Path) -> list[tuple[str, Path, bool]]:
     """(name, audio, held_out) of every dance song; every fourth (sorted) is kept out of training."""
     songs = sorted(root.glob("DANCE_*/audio.mp3"))
-    return [(song.parent.name, song, i % 4 == 3) for i, song in enumerate(songs)]
+    out = [(song.parent.name, song, i % 4 == 3) for i, song in enumerate(songs)]
+    check_folds([[a for _, a, held in out if not held], [a for _, a, held in out if held]])  # held out means unseen
+    return out
 
 
 def read_beats(path: Path) -> np.ndarray:
