@@ -55,6 +55,9 @@ class FakeGenerator:
     def init(self, style: str, seed: int = 0) -> dict:
         return {"style": style, "seed": seed, "beats": 0}
 
+    def restyle(self, state: dict, style: str) -> dict:
+        return {**state, "style": style}
+
     def step(self, state: dict, music: np.ndarray, interval_s: float):
         assert music.shape == (10, self.feature_config.dim) and np.isfinite(music).all()
         self.calls.append((music.copy(), interval_s))
@@ -351,10 +354,19 @@ def test_poses_cannot_be_queued_further_ahead_than_the_beats_are_announced():
 
 
 def test_auto_style_comes_from_the_tracker():
-    m = music(duration_s=8.0, meter=3, bpm=90.0)
+    m = music(duration_s=12.0, meter=3, bpm=90.0)  # the style recogniser decides within 8 s of music
     report, _, _ = perform(m.y, style="auto")
     assert report.style in FakeGenerator.styles
-    assert "auto" in report.style_note
+    assert "auto" in report.style_note and "provisional" not in report.style_note  # decided by the end
+
+
+def test_auto_style_dances_from_the_first_beat_while_the_recogniser_listens():
+    """Start fast: the first beat is danced in a provisional style, well before the 8 s decision."""
+    m = music(duration_s=5.0, meter=4, bpm=120.0)
+    report, _, _ = perform(m.y, style="auto")
+    assert report.beats and report.beats[0].time_s < m.beat_times_s[0] + 3.0
+    assert report.style in FakeGenerator.styles
+    assert report.style_note.startswith("provisional ") and "by 8 s" in report.style_note
 
 
 # --------------------------------------------------------------------------- parts

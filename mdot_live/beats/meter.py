@@ -26,6 +26,9 @@ class MeterGuess:
         self.count = 0
         self.meter: int | None = None
         self.phase = 0
+        #: best downbeat contrast of meter 3 minus that of meter 4 at the last beat (0 until 13 beats):
+        #: the graded evidence behind :attr:`meter`, read by the style recogniser.
+        self.evidence = 0.0
 
     def add_beat(self, accent: float, previous_interval_chroma: np.ndarray | None) -> None:
         """Beat number ``count`` has passed; the chroma is that of the interval it closed."""
@@ -50,14 +53,17 @@ class MeterGuess:
         score = chg + self.accent_weight * acc  # harmonic change is the surer downbeat cue
         idx = np.arange(self.count - len(self.accent), self.count - 1)
         best = (-np.inf, None, 0)
+        per_meter = {3: -np.inf, 4: -np.inf}
         for m in (3, 4):
             usable = len(score) - len(score) % m
             sc, ix = score[-usable:], idx[-usable:]
             for ph in range(m):
                 on = (ix % m) == ph
                 contrast = sc[on].mean() - sc[~on].mean()
+                per_meter[m] = max(per_meter[m], contrast)
                 if contrast > best[0]:
                     best = (contrast, m, ph)
+        self.evidence = float(per_meter[3] - per_meter[4])
         if best[0] > 0.5:
             self.meter, self.phase = best[1], best[2]
 

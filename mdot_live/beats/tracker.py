@@ -273,6 +273,16 @@ class OnlineBeatTracker:
         return self._meter.meter if self.has_beat else None
 
     @property
+    def meter_evidence(self) -> float:
+        """Graded meter evidence: best downbeat contrast of 3/4 minus that of 4/4 (0 until 13 beats)."""
+        return self._meter.evidence
+
+    @property
+    def interval_s(self) -> float:
+        """The filter's current beat interval, seconds (also while there is no beat)."""
+        return self._interval_frames / self.fps
+
+    @property
     def style(self) -> str | None:
         """Dance-style guess from meter and tempo, or None."""
         return style_guess(meter=self.meter, tempo_bpm=self.tempo_bpm)

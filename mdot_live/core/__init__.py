@@ -1,4 +1,4 @@
-"""The core every stage shares: errors, paths, rotations, the SMPL skeleton, motions, option checks, JSON files,
+"""The core every stage shares: errors, paths, rotations, the SMPL skeleton, motions, option checks,
 running a command, and the stop event."""
 
 import lazy_loader
@@ -20,7 +20,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={  # i
     ],
     "motion": ["Motion", "POSE_ROW"],
     "checks": ["check_number", "check_output", "check_seed"],
-    "jsonfile": ["json_safe", "write_json"],
     "entry": ["exit_code", "exit_now", "run_tool"],
     "shutdown": ["StopRequested", "check", "deferred", "request", "requested", "routed", "signal_name", "wait"],
 })

@@ -133,6 +133,11 @@ class Generator:
         model_state = self.model.init_state(rot[None].clone(), trans[None].clone())
         return GeneratorState(model=model_state, style_id=sid, seed=int(seed), beats=0)
 
+    def restyle(self, state: GeneratorState, style: str) -> GeneratorState:
+        """The same dance going on in ``style`` (the live style recogniser's decision after a provisional
+        start, or its one revision): pose, beat count and seed are kept, only the style id changes."""
+        return replace(state, style_id=self._style_id(style))
+
     def step(self, state: GeneratorState, music: np.ndarray, interval_s: float) -> tuple[GeneratedBeat, GeneratorState]:
         """The 10 poses of the coming interval from the features of the interval that just ended.
 

@@ -19,8 +19,8 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={  # i
     "status": ["StatusLine"],
     "process_sink": ["ProcessSink"],
     "performance": [
-        "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig", "PerformanceReport",
-        "STYLE_DECISION_BEATS",
+        "BEAT_TIMES_COLUMNS", "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig",
+        "PerformanceReport", "STYLE_DECISION_BEATS", "beat_times",
     ],
     "offline": ["dance_to_audio", "dance_to_beats"],
 })

@@ -45,7 +45,8 @@ __all__ = ["BEAT_TIMES_COLUMNS", "BeatRecord", "FeatureHistory", "Performance", 
            "PerformanceReport", "STYLE_DECISION_BEATS", "beat_times"]
 
 STYLE_DECISION_BEATS = 8
-"""With ``style="auto"``, beats the tracker gets to guess the meter before 4/4 is assumed."""
+"""Beats the old tempo rule waited for a meter before 4/4 was assumed (kept for the benchmarks; with
+``style="auto"`` the style recogniser decides instead, within 8 s of music)."""
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ class PerformanceConfig:
     Attributes
     ----------
     style : str
-        A style the generator knows, or "auto" (the tracker's meter and tempo guess).
+        A style the generator knows, or "auto" (the live style recogniser, docs/beats.md "Style").
     seed : int
         Generator seed (start pose and per-beat noise).
     control_rate_hz : float
@@ -286,6 +287,14 @@ class Performance:
         self.tempo_bpm: float | None = None
         self._state = None
         self._events_seen = 0
+        # style="auto" without a known input style: the live style recogniser (its weights are
+        # checked here, before anything starts), fed the feature history up to _style_fed.
+        self.recogniser = None
+        self._style_fed = 0
+        if self.config.style == "auto" and style_hint is None:
+            from mdot_live.beats.style_recogniser import StyleRecogniser
+
+            self.recogniser = StyleRecogniser(feature_config=fc)
 
     def _start_pose(self, style: str | None):
         """The idle pose before the first beat: the generator's start pose for this seed
@@ -297,8 +306,12 @@ class Performance:
 
     # ------------------------------------------------------------------ style
 
-    def _choose_style(self) -> str | None:
-        """The style to dance, or None to keep listening (auto, meter not yet known)."""
+    def _choose_style(self, history: FeatureHistory | None = None) -> str | None:
+        """The style to dance, or None to keep listening (auto, not decided yet).
+
+        ``--style`` wins, then the input's known style (the demo's); else the live style recogniser
+        (:class:`~mdot_live.beats.style_recogniser.StyleRecogniser`), fed the frames of ``history``
+        it has not read, decides within 8 s of music and may revise once (the caller restyles)."""
         cfg = self.config
         if cfg.style != "auto":
             self.style_note = "style given"
@@ -306,18 +319,43 @@ class Performance:
         if self.style_hint is not None:
             self.style_note = "style of the input (auto)"
             return self.style_hint
-        guess = self.tracker.style
-        if guess is not None and guess in self.generator.styles:
-            self.style_note = f"style guessed by the tracker from meter {self.tracker.meter} and tempo (auto)"
-            return guess
-        if self._events_seen >= STYLE_DECISION_BEATS:
+        if history is not None and history.end_index > self._style_fed:
+            new = history.frames[max(0, self._style_fed - history.first_index):]
+            self._style_fed = history.end_index
+            self.recogniser.update(new, self.tracker)
+        decision = self.recogniser.decision
+        if decision is None:
+            return self._provisional_style()
+        style = decision.style
+        if style not in self.generator.styles:  # a generator without that style: the tempo rule's
             from mdot_live.beats.style import style_guess
 
-            guess = style_guess(meter=4, tempo_bpm=self.tracker.tempo_bpm or 120.0)
-            self.style_note = (f"meter not recognised after {STYLE_DECISION_BEATS} beats: 4/4 assumed, "
-                               f"style {guess} from the tempo (auto)")
-            return guess
-        return None
+            fb = style_guess(meter=self.tracker.meter or 4, tempo_bpm=self.tracker.tempo_bpm or 120.0)
+            style = fb if fb in self.generator.styles else self.generator.styles[0]
+            self.style_note = f"{decision.note}; the generator has no {decision.style}: {style} (auto)"
+            return style
+        self.style_note = f"{decision.note} (auto)"
+        return style
+
+    def _provisional_style(self) -> str | None:
+        """Before the recogniser decides: dance from the first beat (start fast) in the style it
+        finds most probable so far, else the tempo rule's, and keep that one until the decision
+        (which may change it once, then revise once)."""
+        if self.style is not None:
+            return self.style
+        probs = self.recogniser.probs or {}
+        probs = {s: p for s, p in probs.items() if s in self.generator.styles}
+        if probs:
+            style = max(probs, key=probs.get)
+            why = f"p={probs[style]:.2f} so far"
+        else:
+            from mdot_live.beats.style import style_guess
+
+            style = style_guess(meter=self.tracker.meter or 4, tempo_bpm=self.tracker.tempo_bpm or 120.0)
+            style = style if style in self.generator.styles else self.generator.styles[0]
+            why = "from the tempo"
+        self.style_note = f"provisional {style} ({why}) until the style recogniser decides, by 8 s (auto)"
+        return style
 
     # ------------------------------------------------------------------ one block
 
@@ -340,12 +378,15 @@ class Performance:
             self._events_seen += 1
             beat_time = self.timing.announce(ev.time_s, ev.interval_s)
             ev = replace(ev, time_s=beat_time.time_s, interval_s=beat_time.interval_s)
+            style = self._choose_style(history)
             if self._state is None:
-                style = self._choose_style()
                 if style is None:
                     continue
                 self.style = style
                 self._state = self.generator.init(style, self.config.seed)
+            elif style is not None and style != self.style:  # the recogniser's one revision
+                self.style = style
+                self._state = self.generator.restyle(self._state, style)
             music = self._music_slice(history)
             s0 = time.perf_counter()
             beat, self._state = self.generator.step(self._state, music, ev.interval_s)
