@@ -33,12 +33,14 @@ def test_project_file_maps_configs_paths():
 
 def _runtime_asset_names() -> set[str]:
     """The files of ``mdot_live/assets`` the runtime loads: the shipped beat ensemble, the generator
-    checkpoint and the style classifier (their default paths, as the code names them)."""
+    checkpoint, the style classifier and the live style recogniser (their default paths, as the code
+    names them)."""
     from mdot_live.beats.activation import DEFAULT_BEAT_NETS
+    from mdot_live.beats.style_recogniser import DEFAULT_STYLE_MODEL
     from mdot_live.dance.generator import DEFAULT_CHECKPOINT
     from training.evaluation.style_classifier import DEFAULT_PATH as STYLE_CLASSIFIER
 
-    return {p.name for p in (*DEFAULT_BEAT_NETS, DEFAULT_CHECKPOINT, STYLE_CLASSIFIER)}
+    return {p.name for p in (*DEFAULT_BEAT_NETS, DEFAULT_CHECKPOINT, STYLE_CLASSIFIER, DEFAULT_STYLE_MODEL)}
 
 
 def test_assets_hold_only_runtime_files_and_fold_nets_sit_with_the_benchmarks():
