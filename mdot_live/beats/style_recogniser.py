@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mdot_live.beats.style import style_guess
-from mdot_live.core.errors import CheckpointError, ConfigError
+from mdot_live.core.errors import CheckpointError, ConfigError, DataError
 from mdot_live.core.paths import ASSET_DIR
 
 __all__ = ["DEFAULT_STYLE_MODEL", "FEATURES", "STYLE_DECIDE_BY_S", "StyleDecision", "StyleModel",
@@ -109,9 +109,9 @@ class StyleModel:
         for name, shape in shapes.items():
             arr = np.asarray(getattr(self, name))
             if arr.shape != shape or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must be finite with shape {shape}, got {arr.shape}")
+                raise DataError(f"style model {name} must be finite with shape {shape}, got {arr.shape}")
         if np.any(np.asarray(self.scale) <= 0):
-            raise ValueError("scale must be positive")
+            raise DataError("style model scale must be positive")
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
         z = (np.asarray(x, dtype=np.float64) - self.mean) / self.scale
