@@ -174,3 +174,13 @@ def test_bad_inputs_and_config_are_refused():
         AugmentConfig(tempo_rate=(1.2, 0.9))
     with pytest.raises(ConfigError, match="band-pass"):
         AugmentConfig(bandpass_low_hz=(100.0, 9000.0))
+
+
+def test_the_beat_networks_augmented_copies_have_fixed_distinct_seeds():
+    """train_beat_net --augment K: copy k of an item always gets the same seed, and copies differ."""
+    from training.train_beat_net import augment_fingerprint, augment_seed
+
+    seeds = [augment_seed("blues.00000", k) for k in range(3)] + [augment_seed("DANCE_W_1", 0)]
+    assert seeds == [augment_seed("blues.00000", k) for k in range(3)] + [augment_seed("DANCE_W_1", 0)]
+    assert len(set(seeds)) == 4
+    assert augment_fingerprint() == augment_fingerprint() and len(augment_fingerprint()) == 12

@@ -17,6 +17,7 @@ Usage::
     python training/train_beat_net.py --seed S            # features cache + fold nets + full net
     python training/train_beat_net.py --only all --seed S # just the full-data net of seed S
     python training/train_beat_net.py --seed S --tag flux --inputs frames+d2+flux --dance-speeds --dance-weight 0.2
+    python training/train_beat_net.py --only folds --seed S --augment 2 --out-dir DIR  # + augmented copies
 
 About two minutes per network on one idle core (features are cached after the first run).
 """
@@ -24,6 +25,7 @@ About two minutes per network on one idle core (features are cached after the fi
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import sys
@@ -99,15 +101,33 @@ def _speed(y: np.ndarray, speed: float, sr: int) -> np.ndarray:
 DANCE_SPEEDS = (0.8, 0.9, 1.1, 1.2)  # speed-changed copies of the trained-on dance songs (--dance-speeds)
 
 
+def augment_seed(name: str, copy: int) -> int:
+    """Seed of augmented copy ``copy`` of item ``name`` (:func:`training.augment.augment`): fixed by the two."""
+    return int.from_bytes(hashlib.sha1(f"augment|{name}|{copy}".encode()).digest()[:8], "little")
+
+
+def augment_fingerprint(config=None) -> str:
+    """Short hash of an :class:`~training.augment.AugmentConfig` (default ``AugmentConfig()``), for cache keys."""
+    from training.augment import AugmentConfig
+
+    cfg = AugmentConfig() if config is None else config
+    return hashlib.sha1(json.dumps(dataclasses.asdict(cfg), sort_keys=True).encode()).hexdigest()[:12]
+
+
 def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[float, ...] = (),
-            verbose: bool = True) -> list[dict]:
+            n_augment: int = 0, verbose: bool = True) -> list[dict]:
     """Feature frames and beat times of every training source (cached in ``cache_dir('beat_net')``).
 
     ``dance_speeds`` adds speed-changed copies (source "dance_aug") of the dance songs trained on,
     their level-fixed beats scaled.
+    ``n_augment`` adds that many copies of every GTZAN excerpt (source "gtzan_fx", the excerpt's
+    fold) and trained-on dance song (source "dance_fx", fold -1) through
+    :func:`training.augment.augment` with ``AugmentConfig()``, seeded by :func:`augment_seed`;
+    beats move with the tempo change (a dance song's level-fixed beats divided by its rate).
     """
     items = []
     cfg_key = json.dumps(config.to_dict(), sort_keys=True)
+    aug_key = augment_fingerprint()
     beat_root = shared_beat_dataset()
     if beat_root is not None and (beat_root / "gtzan_dev").is_dir():
         for name, audio, beats_file, fold in gtzan_clips(beat_root / "gtzan_dev"):
@@ -124,6 +144,17 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[flo
                     return {"frames": frames, "beats_s": read_beats(beats_file) / speed}
                 d = _cached(f"gtzan|{name}|x{speed}|{cfg_key}", make_fast)
                 items.append({"name": f"{name}@x{speed}", "source": "gtzan_aug", "fold": fold, **d})
+            for k in range(n_augment):
+                seed = augment_seed(name, k)
+                def make_aug(audio=audio, beats_file=beats_file, seed=seed):
+                    from training.augment import augment
+
+                    y, beats, _ = augment(load_audio(audio, sr=config.sr), config.sr, seed=seed,
+                                          beats_s=read_beats(beats_file))
+                    frames, _ = extract_features(y=y, sr=config.sr, config=config)
+                    return {"frames": frames, "beats_s": beats}
+                d = _cached(f"gtzan|{name}|fx{seed}|{aug_key}|{cfg_key}", make_aug)
+                items.append({"name": f"{name}@fx{k}", "source": "gtzan_fx", "fold": fold, **d})
     dance_root = shared_dance_dataset()
     if dance_root is not None:
         for name, song, held_out in dance_songs(dance_root):
@@ -151,6 +182,23 @@ def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[flo
                 d = _cached(f"dance|{it['name']}|x{speed}|{song.stat().st_size}|{cfg_key}", make_fast)
                 items.append({"name": f"{it['name']}@x{speed}", "source": "dance_aug", "fold": -1,
                               "frames": d["frames"], "beats_s": it["beats_s"] / speed})
+        for it in [i for i in items if i["source"] == "dance"]:
+            song = dance_root / it["name"] / "audio.mp3"
+            audio = []
+            for k in range(n_augment):
+                seed = augment_seed(it["name"], k)
+                def make_aug(song=song, seed=seed, audio=audio):
+                    from training.augment import augment
+
+                    if not audio:
+                        audio.append(load_audio(song, sr=config.sr))
+                    y, _, params = augment(audio[0], config.sr, seed=seed)
+                    frames, _ = extract_features(y=y, sr=config.sr, config=config)
+                    rate = params["tempo"]["rate"] if "tempo" in params["applied"] else 1.0
+                    return {"frames": frames, "tempo_rate": np.float64(rate)}
+                d = _cached(f"dance|{it['name']}|fx{seed}|{aug_key}|{song.stat().st_size}|{cfg_key}", make_aug)
+                items.append({"name": f"{it['name']}@fx{k}", "source": "dance_fx", "fold": -1,
+                              "frames": d["frames"], "beats_s": it["beats_s"] / float(d["tempo_rate"])})
     rng = np.random.default_rng(1234)
     for i in range(n_synth):
         bpm = float(rng.uniform(60, 200))
@@ -236,7 +284,9 @@ def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: 
                       f"style {hint[style_of(it['name'])]:.3f} s)", flush=True)
 
 
-SOURCE_WEIGHTS = {"gtzan": 0.15, "gtzan_aug": 0.3, "dance": 0.3, "dance_aug": 0.3, "synth": 0.15, "negative": 0.1}
+SOURCE_WEIGHTS = {"gtzan": 0.15, "gtzan_aug": 0.3, "dance": 0.3, "dance_aug": 0.3, "synth": 0.15, "negative": 0.1,
+                  "gtzan_fx": 0.15, "dance_fx": 0.3}
+# gtzan_fx / dance_fx (--augment) weigh as their originals; absent by default, so skipped.
 
 
 def beat_targets(n_frames: int, beats_s: np.ndarray, fps: float) -> np.ndarray:
@@ -370,6 +420,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="share of the dance songs (and of their speed-changed copies) in a batch")
     parser.add_argument("--dance-speeds", action="store_true",
                         help=f"add speed-changed copies of the trained-on dance songs (x{DANCE_SPEEDS})")
+    parser.add_argument("--augment", type=int, default=0, metavar="K",
+                        help="add K augmented copies (training/augment.py, seeded by item and copy) of every "
+                             "GTZAN excerpt and trained-on dance song; they keep their source's fold")
     parser.add_argument("--tag", default="", help="recipe name in the file names (beat_net_TAG_seedS.npz)")
     parser.add_argument("--out-dir", type=Path, default=None,
                         help="write every network here (default: the all-data nets to mdot_live/assets, "
@@ -379,8 +432,9 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     config = FeatureConfig()
-    items = prepare(config, dance_speeds=DANCE_SPEEDS if args.dance_speeds else ())
-    weights = {**SOURCE_WEIGHTS, "dance": args.dance_weight, "dance_aug": args.dance_weight}
+    items = prepare(config, dance_speeds=DANCE_SPEEDS if args.dance_speeds else (), n_augment=args.augment)
+    weights = {**SOURCE_WEIGHTS, "dance": args.dance_weight, "dance_aug": args.dance_weight,
+               "dance_fx": args.dance_weight}
     print(f"{len(items)} items, {sum(len(i['frames']) for i in items)} frames")
     if args.prepare_only:
         return 0
