@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
 import time
 
 import numpy as np
@@ -24,8 +25,10 @@ TRANS = np.array([0.0, 0.9, 0.0], np.float32)
 class LogSink:
     """Appends a JSON line per call to ``log``; ``hold`` (a file) blocks the first send until it is gone."""
 
-    def __init__(self, log: str, hold: str | None = None, fail: str | None = None, exit_code: int | None = None):
+    def __init__(self, log: str, hold: str | None = None, fail: str | None = None, exit_code: int | None = None,
+                 open_hold: str | None = None):
         self.log, self.hold, self.fail, self.exit_code = log, hold, fail, exit_code
+        self.open_hold = open_hold  # a file: open() waits while it exists (a slow start)
 
     def _write(self, **row) -> None:
         with open(self.log, "a") as fh:
@@ -34,6 +37,8 @@ class LogSink:
     def open(self):
         if self.fail == "open":
             raise BusError("servo 7 does not answer")
+        while self.open_hold and os.path.exists(self.open_hold):
+            time.sleep(0.01)
         self._write(event="open", pid=os.getpid())
         return self
 
@@ -371,3 +376,28 @@ def test_the_queue_lead_decides_which_live_process_stalls_a_servo_sees(lead_s, s
     assert state[LATE] == 0 and (state[TARDY] > 0) == tardy and (state[DRY] > 0) == dry
     assert state[SENT] + state[DRY] == n and [k for k, _ in sent] == sorted(k for k, _ in sent)
     assert all(t <= k * period + 1e-9 for k, t in sent) == (not tardy)  # every pose at its deadline
+
+
+def test_an_open_interrupted_by_a_stop_kills_a_simulator_and_finishes_a_robot(tmp_path):
+    """open_unless: a stop during a slow open kills the half-started processes of a sink without
+    hardware at once; a robot's open is finished so that it can be closed the safe way."""
+    import multiprocessing as mp
+
+    hold = tmp_path / "hold"
+    hold.touch()
+    sim = ProcessSink(LogSink, {"log": str(tmp_path / "sim"), "open_hold": str(hold)}, name="simulator")
+    stop = threading.Event()
+    threading.Timer(0.5, stop.set).start()  # the stop comes while the child waits in open()
+    assert sim.open_unless(stop.is_set) is False
+    assert sim.pid is None or sim.pid not in {c.pid for c in mp.active_children()}
+    assert not any(r["event"] == "open" for r in read_log(tmp_path / "sim"))
+
+    robot = ProcessSink(LogSink, {"log": str(tmp_path / "robot"), "open_hold": str(hold)}, name="robot",
+                        holds_hardware=True)
+    threading.Timer(0.5, hold.unlink).start()  # the robot's open completes only later
+    assert robot.open_unless(lambda: True) is True  # stopped from the start, and still opened
+    robot.close()
+    assert [r["event"] for r in read_log(tmp_path / "robot")] == ["open", "close"]
+    with pytest.raises(BusError, match="servo 7 does not answer"):  # an error while opening is raised
+        ProcessSink(LogSink, {"log": str(tmp_path / "bad"), "fail": "open"}, name="simulator").open_unless(
+            lambda: False)

@@ -19,7 +19,7 @@ probable, and ``revise_margin`` ahead of the current one, for ``revise_hold_s`` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np

@@ -72,7 +72,8 @@ def open_robot_process(*, profile: str = "op3", port: str | None = None, rate_hz
     and it reaches the robot's process at its time; a robot process whose live process vanished
     eases the robot to rest and turns the torque off."""
     return ProcessSink(open_robot_sink, {"profile": str(profile), "port": None if port is None else str(port),
-                                         "rate_hz": float(rate_hz), "mode": str(mode)}, name="robot", clocked=True)
+                                         "rate_hz": float(rate_hz), "mode": str(mode)}, name="robot", clocked=True,
+                       holds_hardware=True)
 
 
 def render_recording(motion: Motion, video_path: str | Path, *, audio_path: str | Path | None = None,

@@ -25,9 +25,7 @@ tracker announces ``b_i`` (a little before it: the part not yet heard holds the 
 from __future__ import annotations
 
 import gc
-import multiprocessing
 import sys
-import threading
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
@@ -538,41 +536,15 @@ class Performance:
 
 
 def _enter_sink(stack: ExitStack, sink) -> None:
-    """Open ``sink`` into ``stack`` (closed with it), giving up promptly on a stop request.
-
-    A sink in a process of its own takes seconds to open (a process started, pybullet loaded), so
-    it opens on a helper thread while this one watches the stop event. On a stop, a simulator's
-    half-started processes are killed (they hold no hardware); a robot's open is waited for, so it
-    is closed the safe way (eased to rest, torque off). Raises :class:`~mdot_live.core.shutdown.StopRequested`
-    on a stop.
-    """
+    """Open ``sink`` into ``stack`` (closed with it), giving up promptly on a stop request
+    (:meth:`ProcessSink.open_unless` for a sink in a process of its own, which takes seconds to
+    open). Raises :class:`~mdot_live.core.shutdown.StopRequested` on a stop."""
     from mdot_live.live.process_sink import ProcessSink
 
     shutdown.check()
     if not isinstance(sink, ProcessSink):
         stack.enter_context(sink)
         return
-    before = {p.pid for p in multiprocessing.active_children()}
-    outcome: dict = {}
-
-    def open_it() -> None:
-        try:
-            outcome["sink"] = sink.__enter__()
-        except BaseException as exc:  # handed to the main thread below
-            outcome["error"] = exc
-
-    opener = threading.Thread(target=open_it, name=f"mdot-open-{sink.name}", daemon=True)
-    opener.start()
-    killing = False
-    while opener.is_alive():
-        if shutdown.requested() and sink.name != "robot":
-            killing = True
-            for child in multiprocessing.active_children():
-                if child.pid not in before:
-                    child.kill()
-        opener.join(0.02)
-    if "sink" in outcome:
+    if sink.open_unless(shutdown.requested):
         stack.push(sink.__exit__)
-    elif not killing:
-        raise outcome["error"]
     shutdown.check()

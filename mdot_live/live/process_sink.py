@@ -186,11 +186,14 @@ class ProcessSink:
         deadline)`` for each tick not handed over on time (a late wake-up: its first tick).
     pid, clock_pid : int or None
         The sink's and the clock's process ids while they run.
+    holds_hardware : bool
+        The child drives hardware (a robot): an open interrupted by a stop (:meth:`open_unless`) is
+        finished and then closed the safe way (eased to rest, torque off), never killed.
     """
 
     def __init__(self, factory: Callable, kwargs: dict | None = None, *, name: str = "sink",
                  open_timeout_s: float = 120.0, close_timeout_s: float = 60.0, clocked: bool = False,
-                 ring_slots: int = 64) -> None:
+                 ring_slots: int = 64, holds_hardware: bool = False) -> None:
         if ring_slots < 4:
             raise ConfigError(f"{name} process: ring_slots must be at least 4, got {ring_slots}")
         self.factory = factory
@@ -200,6 +203,7 @@ class ProcessSink:
         self.close_timeout_s = float(close_timeout_s)
         self.clocked = bool(clocked)
         self.ring_slots = int(ring_slots)
+        self.holds_hardware = bool(holds_hardware)
         self.jitter_s = np.zeros(0)
         self.misses: list[tuple[int, str, float]] = []
         self.pid: int | None = None
@@ -340,6 +344,43 @@ class ProcessSink:
             raise
         self.clock_pid = self._clock.pid
         return self
+
+    def open_unless(self, stop: Callable[[], bool], poll_s: float = 0.02) -> bool:
+        """:meth:`open`, given up promptly once ``stop()`` is true; True when the sink is open.
+
+        Opening takes seconds (a process started, pybullet loaded), so it runs on a helper thread
+        while this one polls ``stop``. On a stop a sink without hardware has its half-started
+        processes killed and returns False; one with hardware (``holds_hardware``) is waited for and
+        returns True, so the caller closes it the safe way. An error while opening is raised here.
+        """
+        import threading
+
+        before = {c.pid for c in mp.active_children()}
+        outcome: dict = {}
+
+        def open_it() -> None:
+            try:
+                self.open()
+                outcome["open"] = True
+            except BaseException as exc:  # handed to the calling thread below
+                outcome["error"] = exc
+
+        opener = threading.Thread(target=open_it, name=f"mdot-open-{self.name}", daemon=True)
+        opener.start()
+        killed = False
+        while opener.is_alive():
+            if not self.holds_hardware and stop():
+                killed = True
+                for child in mp.active_children():
+                    if child.pid not in before:
+                        child.kill()
+            opener.join(poll_s)
+        if outcome.get("open"):
+            return True
+        if killed:
+            self._shutdown(kill=True)
+            return False
+        raise outcome["error"]
 
     def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
         """Hand the newest pose to the child, or queue it for its time (clocked); returns at once
