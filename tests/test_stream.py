@@ -353,7 +353,7 @@ def test_poses_cannot_be_queued_further_ahead_than_the_beats_are_announced():
         PerformanceConfig(queue_lead_s=-0.01)
 
 
-def test_auto_style_comes_from_the_tracker():
+def test_auto_style_comes_from_the_style_recogniser():
     m = music(duration_s=12.0, meter=3, bpm=90.0)  # the style recogniser decides within 8 s of music
     report, _, _ = perform(m.y, style="auto")
     assert report.style in FakeGenerator.styles

@@ -20,7 +20,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={  # i
     "process_sink": ["ProcessSink"],
     "performance": [
         "BEAT_TIMES_COLUMNS", "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig",
-        "PerformanceReport", "STYLE_DECISION_BEATS", "beat_times",
+        "PerformanceReport", "beat_times",
     ],
     "offline": ["dance_to_audio", "dance_to_beats"],
 })

@@ -40,11 +40,7 @@ from mdot_live.live.scheduler import Scheduler
 from mdot_live.live.timing import BeatTiming, lead_frames
 
 __all__ = ["BEAT_TIMES_COLUMNS", "BeatRecord", "FeatureHistory", "Performance", "PerformanceConfig",
-           "PerformanceReport", "STYLE_DECISION_BEATS", "beat_times"]
-
-STYLE_DECISION_BEATS = 8
-"""Beats the old tempo rule waited for a meter before 4/4 was assumed (kept for the benchmarks; with
-``style="auto"`` the style recogniser decides instead, within 8 s of music)."""
+           "PerformanceReport", "beat_times"]
 
 
 @dataclass(frozen=True)
