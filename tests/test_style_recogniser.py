@@ -124,7 +124,7 @@ class _Tracker:
 
 
 def test_performance_says_how_the_style_was_decided(music, monkeypatch):
-    from mdot_live.live.performance import FeatureHistory, Performance, PerformanceConfig
+    from mdot_live.live.performance import Performance, PerformanceConfig
 
     model = _synthetic_model(music)
 
@@ -143,16 +143,15 @@ def test_performance_says_how_the_style_was_decided(music, monkeypatch):
     perf = Performance(Src(), Gen(), [], config=PerformanceConfig())
     tracker = OnlineBeatTracker(CFG)
     perf.tracker = tracker
-    hist = FeatureHistory(CFG.dim, 401)
     style = None
     frames = music["tango"][: 10 * 50]
-    for i in range(0, len(frames), 50):
+    for i in range(0, len(frames), 50):  # as Performance._process feeds them, block by block
         tracker.push(frames[i:i + 50])
-        hist.append(frames[i:i + 50])
-        style = perf._choose_style(hist) or style
+        perf.recogniser.update(frames[i:i + 50], tracker)
+        style = perf._choose_style() or style
     assert style == "tango"
     assert perf.style_note.startswith("style recognised from the music (p=") and perf.style_note.endswith("(auto)")
     given = Performance(Src(), Gen(), [], config=PerformanceConfig(style="waltz"))
-    assert given._choose_style(hist) == "waltz" and given.style_note == "style given"
+    assert given._choose_style() == "waltz" and given.style_note == "style given"
     hinted = Performance(Src(), Gen(), [], config=PerformanceConfig(), style_hint="rumba")
-    assert hinted._choose_style(hist) == "rumba" and hinted.recogniser is None
+    assert hinted._choose_style() == "rumba" and hinted.recogniser is None

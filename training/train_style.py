@@ -43,6 +43,7 @@ from mdot_live.beats.style_recogniser import (DEFAULT_STYLE_MODEL, FEATURES, STY
                                               StyleModel, StyleRecogniser, style_features)
 from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset, shared_dance_dataset
+from training.folds import check_folds
 
 STYLES = ("waltz", "tango", "cha-cha", "rumba")
 METER = {"waltz": 3, "tango": 4, "cha-cha": 4, "rumba": 4}
@@ -67,17 +68,17 @@ class Song:
 
 
 def dance_songs(root: Path | None = None) -> list[Song]:
-    from training.data.dataset import danced_span_s, list_sequences, style_of
+    """The dance songs with audio (:func:`training.folds.tang_items`), each with its danced span."""
+    from training.data.dataset import danced_span_s, style_of
+    from training.folds import tang_items
 
     root = root or shared_dance_dataset()
     if root is None:
         raise SystemExit("no dance dataset (../shared/dance_dataset or $MDOT_DANCE_DATA)")
     out = []
-    for folder in list_sequences(root):
-        audio = folder / "audio.mp3"
-        if audio.is_file():
-            s, e = danced_span_s(folder)
-            out.append(Song(folder.name, style_of(folder.name), audio, s, e))
+    for folder in map(Path, tang_items(root)):
+        s, e = danced_span_s(folder)
+        out.append(Song(folder.name, style_of(folder.name), folder / "audio.mp3", s, e))
     return out
 
 
@@ -266,8 +267,10 @@ def cross_validate(songs: list[Song], examples: dict, config: FeatureConfig, ver
     styles = {s.name: s.style for s in songs}
     names = [s.name for s in songs]
     rows = []
+    audio = {o.name: str(o.audio) for o in songs}
     for s in songs:
         rest = [n for n in names if n != s.name]
+        check_folds([[audio[s.name]], [audio[n] for n in rest]])  # the same recording never on both sides
         kappa, shrink, inner = choose_hyper(examples, styles, rest)
         model = fit_lda(*_design(examples, styles, rest), kappa=kappa, shrink=shrink)
         r = listen(s.frames, model, config)

@@ -282,9 +282,8 @@ class Performance:
         self._state = None
         self._events_seen = 0
         # style="auto" without a known input style: the live style recogniser (its weights are
-        # checked here, before anything starts), fed the feature history up to _style_fed.
+        # checked here, before anything starts), fed every block's frames as the tracker is.
         self.recogniser = None
-        self._style_fed = 0
         if self.config.style == "auto" and style_hint is None:
             from mdot_live.beats.style_recogniser import StyleRecogniser
 
@@ -300,12 +299,12 @@ class Performance:
 
     # ------------------------------------------------------------------ style
 
-    def _choose_style(self, history: FeatureHistory | None = None) -> str | None:
-        """The style to dance, or None to keep listening (auto, not decided yet).
+    def _choose_style(self) -> str | None:
+        """The style to dance now.
 
         ``--style`` wins, then the input's known style (the demo's); else the live style recogniser
-        (:class:`~mdot_live.beats.style_recogniser.StyleRecogniser`), fed the frames of ``history``
-        it has not read, decides within 8 s of music and may revise once (the caller restyles)."""
+        (:class:`~mdot_live.beats.style_recogniser.StyleRecogniser`) decides within 8 s of music and
+        may revise once (the caller restyles); until it decides, a provisional style."""
         cfg = self.config
         if cfg.style != "auto":
             self.style_note = "style given"
@@ -313,19 +312,12 @@ class Performance:
         if self.style_hint is not None:
             self.style_note = "style of the input (auto)"
             return self.style_hint
-        if history is not None and history.end_index > self._style_fed:
-            new = history.frames[max(0, self._style_fed - history.first_index):]
-            self._style_fed = history.end_index
-            self.recogniser.update(new, self.tracker)
         decision = self.recogniser.decision
         if decision is None:
             return self._provisional_style()
         style = decision.style
         if style not in self.generator.styles:  # a generator without that style: the tempo rule's
-            from mdot_live.beats.style import style_guess
-
-            fb = style_guess(meter=self.tracker.meter or 4, tempo_bpm=self.tracker.tempo_bpm or 120.0)
-            style = fb if fb in self.generator.styles else self.generator.styles[0]
+            style = self._tempo_rule_style()
             self.style_note = f"{decision.note}; the generator has no {decision.style}: {style} (auto)"
             return style
         self.style_note = f"{decision.note} (auto)"
@@ -343,13 +335,17 @@ class Performance:
             style = max(probs, key=probs.get)
             why = f"p={probs[style]:.2f} so far"
         else:
-            from mdot_live.beats.style import style_guess
-
-            style = style_guess(meter=self.tracker.meter or 4, tempo_bpm=self.tracker.tempo_bpm or 120.0)
-            style = style if style in self.generator.styles else self.generator.styles[0]
-            why = "from the tempo"
+            style, why = self._tempo_rule_style(), "from the tempo"
         self.style_note = f"provisional {style} ({why}) until the style recogniser decides, by 8 s (auto)"
         return style
+
+    def _tempo_rule_style(self) -> str:
+        """The tempo rule's style (:func:`~mdot_live.beats.style.style_guess`; 4/4 without a meter),
+        or the generator's first style where it knows none of that name."""
+        from mdot_live.beats.style import style_guess
+
+        style = style_guess(meter=self.tracker.meter or 4, tempo_bpm=self.tracker.tempo_bpm or 120.0)
+        return style if style in self.generator.styles else self.generator.styles[0]
 
     # ------------------------------------------------------------------ one block
 
@@ -366,13 +362,15 @@ class Performance:
         events = self.tracker.push(frames)
         t2 = time.perf_counter()
         history.append(frames)
+        if self.recogniser is not None and len(frames):
+            self.recogniser.update(frames, self.tracker)  # after the tracker, as in its cross-validation
         self.meter = self.tracker.meter or self.meter
         self.tempo_bpm = self.tracker.tempo_bpm or self.tempo_bpm
         for ev in events:
             self._events_seen += 1
             beat_time = self.timing.announce(ev.time_s, ev.interval_s)
             ev = replace(ev, time_s=beat_time.time_s, interval_s=beat_time.interval_s)
-            style = self._choose_style(history)
+            style = self._choose_style()
             if self._state is None:
                 if style is None:
                     continue

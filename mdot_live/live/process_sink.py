@@ -41,6 +41,7 @@ from __future__ import annotations
 import importlib
 import multiprocessing as mp
 import os
+import threading
 import time
 from multiprocessing.connection import wait as wait_any
 from typing import Callable
@@ -353,8 +354,6 @@ class ProcessSink:
         processes killed and returns False; one with hardware (``holds_hardware``) is waited for and
         returns True, so the caller closes it the safe way. An error while opening is raised here.
         """
-        import threading
-
         before = {c.pid for c in mp.active_children()}
         outcome: dict = {}
 
