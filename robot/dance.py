@@ -86,7 +86,14 @@ class DanceSettings:
 
 @dataclass
 class RobotStep:
-    """One planned step of the robot (ticks are the controller's own count)."""
+    """One planned step of the robot (ticks are the controller's own count).
+
+    In the air the foot follows its progress ``u`` (0 at lift-off, 1 at touchdown), advanced
+    each tick at the rate that reaches 1 at ``land_k``: a touchdown re-planned mid-swing changes
+    the rate, not the foot's place. ``offset`` carries the difference a new landing place makes
+    at the progress it came at (``offset_blend``) and fades out by touchdown, so the foot never
+    jumps (a jump of the swing foot is a kick to the whole body).
+    """
 
     foot: int
     lift_k: int
@@ -94,6 +101,10 @@ class RobotStep:
     start: np.ndarray
     target: np.ndarray
     land_known: bool = False
+    u: float = 0.0
+    u_k: int = -1
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    offset_blend: float = 0.0
 
 
 @dataclass
@@ -108,6 +119,11 @@ class DanceStatus:
     skipped: int = 0
     guarded: int = 0
     imu: bool = False
+
+
+def _min_jerk(u: float) -> float:
+    """Minimum-jerk blend 0 -> 1 over ``u`` in [0, 1] (zero speed and acceleration at both ends)."""
+    return u * u * u * (10 - 15 * u + 6 * u * u)
 
 
 def _heading(pelvis_rot_robot: np.ndarray) -> float:
@@ -240,7 +256,7 @@ class DanceController:
                 if later:                                   # never both feet up
                     hi = min(hi, min(later) - int(round(s.double_support_s * self.rate_hz)))
                 st.land_k = max(self.k + 1, min(max(onset, lo), hi))
-                st.target = self._landing(foot, st.land_k)
+                self._move_landing(st, self._landing(foot, st.land_k))
                 st.land_known = True
 
     def _landing(self, foot: int, k: int) -> np.ndarray:
@@ -285,12 +301,38 @@ class DanceController:
         return hull
 
     def _swing_pose(self, st: RobotStep, k: int) -> np.ndarray:
-        u = (k - st.lift_k) / max(1, st.land_k - st.lift_k)
-        blend = u * u * u * (10 - 15 * u + 6 * u * u)        # minimum jerk
+        """The swing foot's position at tick ``k`` (its progress advanced to ``k`` first)."""
+        if st.u_k < st.lift_k:
+            st.u, st.u_k = 0.0, st.lift_k
+        while st.u_k < k:
+            st.u += (1.0 - st.u) / max(1, st.land_k - st.u_k)
+            st.u_k += 1
+        return self._swing_shape(st, st.u)
+
+    def _swing_shape(self, st: RobotStep, u: float) -> np.ndarray:
+        blend = _min_jerk(u)
         p = st.start + blend * (st.target - st.start)
-        p = p.copy()
         p[2] += self.s.clearance_m * 16.0 * u * u * (1.0 - u) ** 2   # lifts and lands at zero speed
+        if st.offset_blend < 1.0:
+            p += st.offset * (1.0 - blend) / (1.0 - st.offset_blend)
         return p
+
+    def _move_landing(self, st: RobotStep, target: np.ndarray) -> None:
+        """Land ``st`` at ``target`` instead; a foot in the air keeps its place (see RobotStep).
+        Past 90 % of the way the landing place is kept: the rest of the swing is too short to
+        move the foot smoothly."""
+        if st.u_k < st.lift_k:                     # not in the air yet
+            st.target = np.asarray(target, float).copy()
+            return
+        blend = _min_jerk(st.u)
+        if blend > 0.9:
+            return
+        here = self._swing_shape(st, st.u)
+        st.target = np.asarray(target, float).copy()
+        st.offset = np.zeros(3)
+        st.offset_blend = 0.0
+        st.offset = here - self._swing_shape(st, st.u)
+        st.offset_blend = blend
 
     # -- one tick --------------------------------------------------------------------------------
     def step(self, rotations: np.ndarray, root_translation: np.ndarray | None,
@@ -395,12 +437,10 @@ class DanceController:
             if st.lift_k > k:                     # not begun: dropped
                 self.status.skipped += 1
                 continue
-            if st.land_k > soon:
-                here = self._swing_pose(st, k).copy()
-                floor_z = st.start[2]
-                st.start, st.target = here, here.copy()
-                st.target[2] = floor_z
-                st.lift_k, st.land_k, st.land_known = k, soon, True
+            if st.land_k > soon:                   # down within guard_land_s, where it is
+                here = self._swing_pose(st, k)
+                st.land_k, st.land_known = soon, True
+                self._move_landing(st, np.array([here[0], here[1], st.start[2]]))
             kept.append(st)
         self.steps = kept
         self._calm_until = k + int(round(self.s.guard_calm_s * self.rate_hz))

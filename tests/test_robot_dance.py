@@ -138,3 +138,60 @@ def test_the_ax12_profile_dances_open_loop_and_says_so():
     a = rt.retarget(np.tile(np.eye(3), (24, 1, 1)), np.zeros(3), [])
     assert np.all(np.isfinite(a))
     assert math.isclose(rt.control_rate_hz, load_profile("bioloid_ax12").control_rate_hz)
+
+
+def _swing_paths(dance_module, motion: Motion) -> tuple[np.ndarray, int]:
+    """The planned foot positions per tick ``(T, 2, 3)`` of ``motion`` run through the dance
+    controller of ``dance_module`` with no look-ahead, and how many touchdowns were re-planned
+    while the foot was in the air."""
+    from robot.profile import load_profile
+    from robot.retarget import Retargeter
+    from sim.play import resample
+
+    rt = Retargeter(load_profile("op3"), "dance")
+    dc = dance_module.DanceController(rt.profile, rt.control_rate_hz, rt._leg_scale)
+    replanned = 0
+    plan_land = dc._plan_land
+
+    def counting(foot: int, onset: int) -> None:
+        nonlocal replanned
+        airborne = [st for st in dc.steps if st.foot == foot and st.lift_k < dc.k < st.land_k and not st.land_known]
+        plan_land(foot, onset)
+        replanned += len(airborne)
+
+    dc._plan_land = counting
+    rest = dict(zip(rt.profile.joint_names, rt.profile.rest_pose_rad()))
+    feet = []
+    for rot in resample(motion, rt.control_rate_hz, None):
+        dc.step(rot, np.zeros(3), None, rest)
+        feet.append([dc.wb.frame(f)[:3, 3] for f in ("l_foot", "r_foot")])
+    return np.array(feet), replanned
+
+
+def test_a_touchdown_replanned_mid_swing_does_not_make_the_foot_jump():
+    # Without a look-ahead a long human swing's touchdown is seen while the robot's foot is in the
+    # air: the swing must re-time smoothly (a jump of the swing foot kicked the robot over). The
+    # same swings re-timed by restarting the progress peak at 16 m/s^2; unchanged ones at 9.2.
+    import robot.dance as dance
+
+    m = marching([("left", 1.0, 2.0), ("right", 3.0, 3.9)], 5.0)
+    feet, replanned = _swing_paths(dance, m)
+    assert replanned == 2
+    acc = np.linalg.norm(np.diff(feet[25:], 2, axis=0), axis=2) * 50.0 ** 2
+    assert acc.max() < 12.5
+    assert (feet[:, :, 2].max(axis=0) - feet[0, :, 2] > 0.014).all()     # both feet were lifted
+
+
+def test_a_new_landing_place_keeps_the_swing_foot_where_it_is():
+    from robot.dance import DanceController, RobotStep
+    from robot.profile import load_profile
+
+    dc = DanceController(load_profile("op3"), 50.0, 0.5)
+    st = RobotStep(0, 10, 25, np.zeros(3), np.array([0.0, 0.0, 0.0]))
+    for k in range(10, 17):
+        before = dc._swing_pose(st, k).copy()
+    dc._move_landing(st, np.array([0.02, 0.01, 0.0]))
+    assert np.allclose(dc._swing_shape(st, st.u), before)          # no jump at the change
+    path = np.array([dc._swing_pose(st, k) for k in range(17, 26)])
+    assert np.allclose(path[-1], [0.02, 0.01, 0.0])                # lands at the new place
+    assert np.abs(np.diff(path, axis=0)).max() < 0.004              # and gets there smoothly
