@@ -39,12 +39,15 @@ def _dance(name: str, cache: str):
 
 
 def tick_costs_ms(motion, *, modes=("dance", "stable"), profile: str = "op3", seconds: float | None = 30.0,
-                  preview_s: float = 0.5) -> dict[str, np.ndarray]:
+                  preview_s: float | None = None) -> dict[str, np.ndarray]:
     """Per-tick cost (ms) for each of ``modes``, side by side on ``motion``: ``(T, 2)``, the
-    retarget call and the write_goals call (their sum is the tick's cost)."""
+    retarget call and the write_goals call (their sum is the tick's cost); ``preview_s``: the
+    look-ahead (``robot.retarget.PREVIEW_S`` when None, as play())."""
+    from robot.retarget import PREVIEW_S
     from sim.play import resample, resample_translation
     from sim.sink import SimSink
 
+    preview_s = PREVIEW_S if preview_s is None else preview_s
     sinks = {m: SimSink(profile, mode=m) for m in modes}
     rate = next(iter(sinks.values())).retargeter.control_rate_hz
     poses = resample(motion, rate, seconds)
@@ -78,7 +81,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default="/work/cache/prepared")
     ap.add_argument("--seconds", type=float, default=30.0, help="play this much of the dance (default 30)")
     ap.add_argument("--profile", default="op3")
-    ap.add_argument("--preview", type=float, default=0.5, help="look-ahead, seconds (default 0.5, as play())")
+    ap.add_argument("--preview", type=float, default=None, help="look-ahead, seconds (default: as play())")
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the first one allowed)")
     ap.add_argument("--warmup", type=int, default=5, help="first ticks left out (default 5)")
     ap.add_argument("--budget-ms", type=float, default=5.0)

@@ -35,6 +35,16 @@ from robot.kinematics import (RobotKinematics, bounded_follow, convex_hull_2d, i
 from robot.profile import RobotProfile
 
 MODES = ("dance", "stable", "upper", "full")
+PREVIEW_S = 0.5
+"""How far ahead ``dance`` mode sees the dance, seconds (about a beat): ``mdot sim play
+--preview-s``'s default and the look-ahead ``mdot perform --robot-mode dance`` asks for."""
+
+
+def look_ahead_s(mode: str, preview_s: float | None = None) -> float:
+    """The look-ahead a robot sink in ``mode`` asks for, seconds: ``preview_s`` (default
+    :data:`PREVIEW_S`) in ``dance`` mode; 0 in the others, which do not use one."""
+    return float(PREVIEW_S if preview_s is None else preview_s) if mode == "dance" else 0.0
+
 # SMPL (x left, y up, z forward) -> robot (x forward, y left, z up): v_robot = C @ v_smpl.
 C = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 DOWN = np.array([0.0, 0.0, -1.0])

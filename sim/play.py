@@ -21,6 +21,7 @@ from mdot_live.core.errors import ConfigError, DataError
 from mdot_live.core.motion import Motion
 from mdot_live.export.npz import motion_from_aist, read_npz
 from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS
+from robot.retarget import PREVIEW_S
 
 
 def load_dance(path: str | Path) -> Motion:
@@ -111,7 +112,7 @@ def resample_translation(motion: Motion, rate_hz: float, n: int) -> np.ndarray:
 def play(dance: str | Path | Motion, *, profile="op3", mode: str = "stable", video: str | Path | None = None,
          gui: bool = False, beside: bool = False, fixed_base: bool = False, duration_s: float | None = None,
          faults=None, control_rate_hz: float | None = None, fidelity_every: int = 5,
-         trace: str | Path | None = None, push=None, preview_s: float = 0.5) -> dict:
+         trace: str | Path | None = None, push=None, preview_s: float = PREVIEW_S) -> dict:
     """Play ``dance`` in the simulator and return the report (see the module docstring).
 
     ``trace``: write the per-tick trace there (``.npz``, :mod:`sim.trace`; also when Ctrl-C or an
@@ -119,9 +120,9 @@ def play(dance: str | Path | Motion, *, profile="op3", mode: str = "stable", vid
     them: :meth:`~sim.simulator.Simulator.apply_push` (0.1 s) at the first tick at or after
     ``time_s`` of the dance. The report adds ``robot_lift_offs_s``: ``{"left": [...], "right":
     [...]}``, the times a foot's contact flag went off and stayed off for at least 0.1 s.
-    ``preview_s``: how far ahead the retargeting sees the dance (the look-ahead a live
-    performance gets from the generator's announced beat; ``dance`` mode plans its steps and
-    balance over it). In ``dance`` mode the report adds ``human_lift_offs_s`` (from the SMPL
+    ``preview_s``: how far ahead the retargeting sees the dance (:data:`robot.retarget.PREVIEW_S`;
+    a live performance asks for the same and gets as much of it as the generator's announced
+    beats reach; ``dance`` mode plans its steps and balance over it). In ``dance`` mode the report adds ``human_lift_offs_s`` (from the SMPL
     feet, :mod:`robot.steps`), ``steps`` (the lift-offs' F-measure at +-0.12 s) and
     ``dance_plan`` (steps planned and skipped, relaxed balance plans, IK failures).
     """

@@ -46,12 +46,15 @@ class SimSink(RobotSink):
         Bolt the torso in place instead of standing free.
     faults : FaultPlan, optional
         Bus faults to inject.
+    preview_s : float, optional
+        ``dance`` mode: the live look-ahead asked for (:class:`robot.sink.RobotSink`).
     """
 
     def __init__(self, profile: str | Path | RobotProfile = "op3", *, mode: str = "stable", gui: bool = False,
                  video: str | Path | None = None, beside: bool = False, fixed_base: bool = False,
                  faults: FaultPlan | None = None, control_rate_hz: float | None = None, video_fps: float = 25.0,
-                 video_path: str | Path | None = None, trace: str | Path | bool | None = None):
+                 video_path: str | Path | None = None, trace: str | Path | bool | None = None,
+                 preview_s: float | None = None):
         video = video or video_path
         prof = profile if isinstance(profile, RobotProfile) else load_profile(profile)
         self.bus = VirtualBus.from_profile(prof, angles_rad=prof.rest_pose_rad(), faults=faults)
@@ -61,7 +64,7 @@ class SimSink(RobotSink):
         self.port_handler = VirtualPortHandler(self.bus)
         driver = DynamixelDriver(prof, port_handler=self.port_handler, sleep=self._sim_sleep,
                                  control_rate_hz=control_rate_hz)
-        super().__init__(prof, mode=mode, control_rate_hz=control_rate_hz, driver=driver)
+        super().__init__(prof, mode=mode, control_rate_hz=control_rate_hz, driver=driver, preview_s=preview_s)
         self.dt_s = self.driver.dt_s          # the simulator's control tick, the driver's
         self.video_path = Path(video) if video else None
         self.video_fps = video_fps
@@ -92,13 +95,14 @@ class SimSink(RobotSink):
         return self
 
     def send(self, rotations: np.ndarray, root_translation: np.ndarray | None = None,
-             time_s: float | None = None, preview: list | None = None) -> np.ndarray:
+             time_s: float | None = None, preview: list | None = None, *, ahead: list | None = None) -> np.ndarray:
         """Retarget, send through the driver, and simulate one control tick.
 
         ``time_s`` (stream seconds; the first call sets the origin) places the tick on the simulation clock; the
-        commanded angles are compared with the simulated joints one tick later.
+        commanded angles are compared with the simulated joints one tick later. ``preview`` and
+        ``ahead``: :meth:`robot.sink.RobotSink.send`.
         """
-        cmd = super().send(rotations, root_translation, time_s, preview)
+        cmd = super().send(rotations, root_translation, time_s, preview, ahead=ahead)
         pose_s = self.sim.time_s if time_s is None else time_s
         if time_s is None:
             t = self.sim.time_s + self.dt_s

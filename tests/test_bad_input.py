@@ -153,6 +153,8 @@ CASES = [
     ("perform-tempo-zero", "perform --tempo-bpm 0 --fast --record {out}/p.npz", "--tempo-bpm"),
     ("perform-tempo-huge", "perform --tempo-bpm 1e6 --fast --record {out}/p.npz", "--tempo-bpm"),
     ("perform-beat-grid-negative", "perform --beat-grid -2 --fast --record {out}/p.npz", "beat_grid -2"),
+    ("perform-preview-negative", "perform --robot-mode dance --preview-s -1 --fast --record {out}/p.npz",
+     "--preview-s"),
     ("perform-priority", "perform --realtime-priority 500 --record {out}/p.npz", "--realtime-priority"),
     ("perform-input-missing", "perform --input {dir}/none.wav --fast --record {out}/p.npz", "none.wav"),
     ("perform-input-empty", "perform --input {empty} --fast --record {out}/p.npz", "is empty"),

@@ -152,6 +152,54 @@ def test_a_clocked_sink_sends_each_queued_pose_at_its_time_never_early(tmp_path)
     assert sink.jitter_s.shape == (sink.sent,) and (sink.jitter_s >= 0).all()
 
 
+class AheadLogSink(ClockLogSink):
+    """Logs the look-ahead frames it is handed with each pose: (time, trace of the first rotation, root x)."""
+
+    def send(self, rotations, root_translation, time_s, ahead=None):
+        self._write(event="send", time_s=time_s, ahead=[[t, float(np.trace(r[0])), float(tr[0])] for r, tr, t in ahead])
+
+
+def _frames(ticks, period):
+    """Look-ahead frames whose content names their tick (rotation scaled by it, root x = tick)."""
+    return [(ROT * (j + 1), np.array([j, 0.9, 0.0], np.float32), j * period) for j in ticks]
+
+
+def test_the_look_ahead_poses_travel_with_each_pose_through_the_clock(tmp_path):
+    log, period = str(tmp_path / "log"), 0.02
+    sent = {0: range(1, 6), 1: [6], 2: [], 3: [7, 8], 4: [9]}  # as the control loop hands them (0.1 s: 5 ticks)
+    sink = ProcessSink(AheadLogSink, {"log": log}, name="clocked sink", clocked=True, ring_slots=16,
+                       look_ahead_s=0.1, rate_hz=50.0)
+    with sink:
+        assert sink.look_ahead_s == 0.1 and sink.ahead_capacity == 5
+        sink.start_clock(time.perf_counter() + 0.05, period)
+        for k, ticks in sent.items():
+            sink.send(ROT, TRANS, k * period, ahead=_frames(ticks, period))
+    sends = [r for r in read_log(log) if r["event"] == "send"]
+    got = [round(r["time_s"] / period) for r in sends]  # a pose the child had no time for goes with its frames
+    assert got == sorted(set(got)) and set(got) <= set(sent) and len(got) >= 3
+    assert sink.sent + sink.skipped + sink.late_ticks == len(sent)
+    for r in sends:
+        want = list(sent[round(r["time_s"] / period)])
+        assert [round(t / period) for t, _, _ in r["ahead"]] == want
+        assert all(abs(t - j * period) < 1e-6 and tr == 3.0 * (j + 1) and x == j
+                   for (t, tr, x), j in zip(r["ahead"], want))
+
+
+def test_a_row_holds_only_the_look_ahead_it_was_sized_for():
+    from mdot_live.core.errors import ConfigError
+    from mdot_live.live.process_sink import pack_row, row_length, unpack_row
+
+    row = np.zeros(row_length(2), np.float32)
+    pack_row(row, ROT, TRANS, 10.0, _frames([501, 502], 0.02))
+    rot, trans, ahead = unpack_row(row, 10.0)
+    assert np.array_equal(rot, ROT) and np.array_equal(trans, TRANS)
+    assert [(round(t / 0.02), float(tr[0])) for _, tr, t in ahead] == [(501, 501.0), (502, 502.0)]
+    with pytest.raises(ConfigError, match="holds 2"):
+        pack_row(row, ROT, TRANS, 10.0, _frames([501, 502, 503], 0.02))
+    with pytest.raises(ConfigError, match="control rate"):
+        ProcessSink(AheadLogSink, {"log": "x"}, look_ahead_s=0.5)
+
+
 def test_a_clocked_sink_counts_ticks_not_queued_in_time_as_dry(tmp_path):
     log, period = str(tmp_path / "log"), 0.02
     sink = ProcessSink(ClockLogSink, {"log": log}, name="clocked sink", clocked=True, ring_slots=16)
@@ -268,7 +316,7 @@ class Handed:
     def __init__(self, fake, period):
         self.fake, self.period, self.sent = fake, period, []
 
-    def send(self, rotations, root_translation, time_s):
+    def send(self, row, time_s):
         self.sent.append((round(time_s / self.period), self.fake.t))
 
 

@@ -183,3 +183,64 @@ def test_beat_lock_lands_the_played_motions_speed_minimum_on_the_beat():
     d = db[None, :] - ref[:, None]
     offsets = d[np.arange(len(ref)), np.abs(d).argmin(axis=1)]
     assert abs(np.median(offsets)) <= 0.02, np.median(offsets)
+
+
+# --------------------------------------------------------------------------- look-ahead (peek)
+
+
+def _poses_equal(a, b) -> bool:
+    return (a.time_s == b.time_s and a.phase == b.phase and a.dance_weight == b.dance_weight
+            and np.array_equal(a.rotations, b.rotations) and np.array_equal(a.root_translation, b.root_translation))
+
+
+def _stream(peek_every: int | None, *, horizon_ticks: int = 25, duration_s: float = 8.0):
+    """Announce beats 0.2 s ahead (an early and a late one, a tempo change, then silence) and step
+    at 50 Hz; with ``peek_every``, peek ``horizon_ticks`` ticks ahead every that many ticks."""
+    beats = np.r_[1.0 + 0.5 * np.arange(6), 4.07, 4.5, 4.93, 5.33, 5.73]
+    s, out, peeks, ev = Scheduler(), [], [], 0
+    for k in range(int(duration_s * RATE_HZ)):
+        t = k / RATE_HZ
+        while ev < len(beats) and beats[ev] - 0.2 <= t:
+            rot, trans = sway_beat(ev)
+            interval = beats[ev + 1] - beats[ev] if ev + 1 < len(beats) else 0.4
+            s.push(beat_time_s=beats[ev], interval_s=interval, rotations=rot, root_translation=trans, now_s=t)
+            ev += 1
+        out.append(s.pose_at(t))
+        if peek_every and k % peek_every == 0:
+            peeks.append((k, s.peek((k + np.arange(1, horizon_ticks + 1)) / RATE_HZ)))
+    return out, peeks
+
+
+def test_peeking_never_changes_what_playback_returns():
+    plain, _ = _stream(None)
+    peeked, _ = _stream(1)
+    assert len(plain) == len(peeked) and all(_poses_equal(a, b) for a, b in zip(plain, peeked))
+
+
+def test_without_a_new_beat_the_peeked_pose_is_the_one_played_at_that_tick():
+    played, peeks = _stream(1)
+    by_tick = dict(enumerate(played))
+    beats = np.r_[1.0 + 0.5 * np.arange(6), 4.07, 4.5, 4.93, 5.33, 5.73]
+    pushes = np.ceil((beats - 0.2) * RATE_HZ - 1e-9).astype(int)  # the tick at which each beat is pushed
+    checked = 0
+    for k, future in peeks:
+        for h, pose in enumerate(future, start=1):
+            if k + h in by_tick and not np.any((pushes > k) & (pushes <= k + h)):  # no push in between
+                assert _poses_equal(pose, by_tick[k + h])
+                checked += 1
+    assert checked > 2000
+
+
+def test_a_peeked_pose_is_known_only_where_the_content_reaches():
+    s = Scheduler()
+    assert not any(p.known for p in s.peek(np.arange(1, 10) / RATE_HZ))  # idle: nothing announced
+    rot, trans = sway_beat(0)
+    s.push(beat_time_s=0.2, interval_s=0.5, rotations=rot, root_translation=trans, now_s=0.0)
+    s.pose_at(0.0)
+    future = s.peek(np.arange(1, 50) / RATE_HZ)
+    known = [p.known for p in future]
+    assert known[0] and not known[-1]  # the one beat's content runs out, then the dance fades
+    first_unknown = known.index(False)
+    assert not any(known[first_unknown:])  # once held back, it stays so without a new beat
+    assert future[first_unknown].phase > 0.8  # held back near the last key pose (phase 0.9)
+    assert s.pose_at(1 / RATE_HZ).known

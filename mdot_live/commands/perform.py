@@ -31,6 +31,10 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot-mode", choices=("stable", "dance", "upper"), default="stable",
                    help="how the robot follows the dance (docs/robot.md): stable (default, feet planted), "
                         "dance (whole body with steps; experimental: it still falls on some dances), upper")
+    p.add_argument("--preview-s", type=float, default=None, metavar="S",
+                   help="dance mode: how far ahead the robot's step and balance plan sees the dance, seconds "
+                        "(default: as mdot sim play, about one beat; 0: none); the live look-ahead reaches only "
+                        "as far as the announced beats")
     p.add_argument("--gui", action="store_true", help="show the simulator window")
     p.add_argument("--record", type=Path, default=Path("out/perform/performance.npz"),
                    help="recording (.npz; a .bvh, a .mp4 and for the demo its music .wav beside it), "
@@ -140,14 +144,15 @@ def run(args: argparse.Namespace) -> int:
     for name in dict.fromkeys(outputs):  # each output once, in the order given
         if name == "sim":
             sinks.append(open_sim_sink(profile=args.profile, gui=args.gui, rate_hz=args.rate, trace_path=sim_trace,
-                                       mode=args.robot_mode)
+                                       mode=args.robot_mode, preview_s=args.preview_s)
                          if args.fast else open_sim_process(profile=args.profile, gui=args.gui, rate_hz=args.rate,
-                                                            mode=args.robot_mode,
+                                                            mode=args.robot_mode, preview_s=args.preview_s,
                                                             clocked=True, trace_path=sim_trace))
         elif name == "robot":
-            sinks.append(open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate, mode=args.robot_mode)
+            sinks.append(open_robot_sink(profile=args.profile, port=args.port, rate_hz=args.rate, mode=args.robot_mode,
+                                         preview_s=args.preview_s)
                          if args.fast else open_robot_process(profile=args.profile, port=args.port, rate_hz=args.rate,
-                                                              mode=args.robot_mode))
+                                                              mode=args.robot_mode, preview_s=args.preview_s))
     priority = choose_priority(args.realtime_priority, realtime=not args.fast)
     config = PerformanceConfig(style=args.style, seed=args.seed, control_rate_hz=args.rate,
                                beat_lock=not args.no_beat_lock, realtime_priority=priority,
@@ -241,6 +246,7 @@ def _check_numbers(args) -> None:
     check_seed(args.seed)
     check_number(args.duration_s, "--duration-s", low=0.0, high=24 * 3600.0, low_open=True)
     check_number(args.tempo_bpm, "--tempo-bpm", low=20.0, high=400.0)
+    check_number(args.preview_s, "--preview-s", low=0.0, high=2.0)
 
 
 def _write_wav(path: Path, y, sr: int) -> None:

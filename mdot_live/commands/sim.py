@@ -16,8 +16,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="retargeting mode (docs/robot.md): stable (default: feet planted), dance (whole body "
                            "with steps and dynamic balance; experimental), upper, full (the human's legs open loop: "
                            "only with --fixed-base)")
-    play.add_argument("--preview-s", type=float, default=0.5,
-                      help="how far ahead dance mode sees the dance, seconds (default 0.5: about one beat)")
+    play.add_argument("--preview-s", type=float, default=None,
+                      help="how far ahead dance mode sees the dance, seconds (default: robot.retarget.PREVIEW_S, "
+                           "about one beat)")
     play.add_argument("--profile", default="op3", help="robot profile name or YAML path (default: op3)")
     play.add_argument("--video", default=None, help="write an .mp4 or .gif of the run")
     play.add_argument("--beside", action=argparse.BooleanOptionalAction, default=True,
@@ -42,13 +43,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _play(args) -> int:
+    from robot.retarget import PREVIEW_S
     from sim.play import load_dance, play
 
     _check_play_args(args)
     load_dance(args.dance)  # a bad dance file is named before the simulator starts
     report = play(args.dance, profile=args.profile, mode=args.mode, video=args.video, gui=args.gui,
                   beside=args.beside, fixed_base=args.fixed_base, duration_s=args.seconds, trace=args.trace,
-                  preview_s=args.preview_s)
+                  preview_s=PREVIEW_S if args.preview_s is None else args.preview_s)
     plan = report.get("dance_plan")
     if plan is not None and not plan["imu_feedback"]:
         import sys

@@ -2,8 +2,9 @@
 
 It sleeps until each queued tick is due and hands the pose over to the sink's process; it imports
 only the standard library and numpy (not torch, which ``mdot_live.core.skeleton`` pulls in), so it
-starts quickly, stays small and has no other work that could delay its wake-ups. The row size is
-read from the shared arrays it is given.
+starts quickly, stays small and has no other work that could delay its wake-ups. It does not read
+the rows it hands over (a pose, and the look-ahead poses that travel with it: their layout is
+:mod:`mdot_live.live.process_sink`'s); their size is read from the shared arrays it is given.
 """
 
 from __future__ import annotations
@@ -64,11 +65,10 @@ class SlotWriter:
         self.time_s, self.state, self.bell = time_s, state, bell
         self.seq = int(state[SEQ])
 
-    def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
+    def send(self, row: np.ndarray, time_s: float) -> None:
+        """Write one packed row (as long as the slot) and its stream time, then ring."""
         self.state[SEQ] = self.seq + 1  # odd: being written
-        rot = len(self.slot) - 3  # rotations, then the root translation
-        self.slot[:rot] = np.asarray(rotations, dtype=np.float32).reshape(-1)
-        self.slot[rot:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
+        self.slot[:] = row
         self.time_s.value = float(time_s)
         self.seq += 2
         self.state[SEQ] = self.seq
@@ -124,7 +124,7 @@ def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: de
     """Hand tick ``k``'s queued pose over at ``start + k * period`` from the first tick queued
     until closing and nothing is left.
 
-    ``ring = (poses, tags, times, clock)``: slot ``k % n`` holds tick ``k``'s pose when its tag is
+    ``ring = (poses, tags, times, clock)``: slot ``k % n`` holds tick ``k``'s row when its tag is
     ``k`` (the parent writes the tag last, after -1 while it writes); ``clock`` is ``(start_wall_s,
     period_s, realtime priority or 0)``. A pose not queued by its deadline (the live process more
     than its lead behind) is waited for until the next deadline and handed over as soon as it is
@@ -139,7 +139,6 @@ def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: de
     """
     poses, tags, times, clock_values = ring
     poses = np.frombuffer(poses, dtype=np.float32).reshape(len(tags), -1)
-    rot = poses.shape[1] - 3
     tags = np.frombuffer(tags, dtype=np.int64)
     times = np.frombuffer(times, dtype=np.float64)
     n = len(tags)
@@ -189,7 +188,7 @@ def run_clock(writer: SlotWriter, ring, state, bell, parent_pid: int, jitter: de
         if int(tags[slot]) == k:
             pose, t = poses[slot].copy(), float(times[slot])
             if int(tags[slot]) == k:  # not overwritten while copied
-                writer.send(pose[:rot], pose[rot:], t)
+                writer.send(pose, t)
                 state[SENT] += 1
                 state[TARDY] += tardy
                 jitter.append(max(late, 0.0))

@@ -14,6 +14,13 @@ ticks whose pose did not leave on time there. Jitter: how late the thread woke f
 Without a clock (``--fast``), :meth:`ControlLoop.run_until` emits the ticks up to a stream time on
 the caller's thread, so a file-driven run is deterministic.
 
+Look-ahead: a sink whose ``look_ahead_s`` is above 0 (the robot's dance mode plans its steps and
+balance over the coming poses) is also handed, with each tick's pose, the poses playback will
+produce at coming ticks if no new beat arrives (:class:`LookAhead`, from a
+:class:`~mdot_live.live.scheduler.Forecast`): each coming tick once, as soon as its content is
+known, up to ``round(look_ahead_s * rate_hz)`` ticks ahead (:mod:`mdot_live.live.sinks`). Other
+sinks are called with the pose alone.
+
 Beat markers: the stream registers the content phase at which each beat's pose is due; the loop
 records the stream time at which the first pose at or past it leaves, for the latency figures.
 """
@@ -29,9 +36,10 @@ import numpy as np
 
 from mdot_live.live.clock import set_realtime_priority
 from mdot_live.core.errors import ConfigError
-from mdot_live.live.scheduler import Scheduler, ScheduledPose
+from mdot_live.live.scheduler import Forecast, Scheduler, ScheduledPose
+from mdot_live.live.sinks import look_ahead_ticks
 
-__all__ = ["ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "MAX_RATE_HZ", "clock_priority",
+__all__ = ["ControlLoop", "ControlStats", "DEFAULT_REALTIME_PRIORITY", "LookAhead", "MAX_RATE_HZ", "clock_priority",
            "realtime_refusal", "wake_delay_s"]
 
 MAX_RATE_HZ = 200.0
@@ -107,6 +115,81 @@ class ControlStats:
         return float(np.percentile(np.fromiter(self.jitter_s, dtype=np.float64), q) * 1e3)
 
 
+class LookAhead:
+    """The scheduler's predictions of the coming ticks, each handed once to each sink that asks.
+
+    After tick ``k``'s pose, :meth:`update` extends the *horizon* (the last tick predicted) towards
+    ``k + ticks`` by stepping a :class:`~mdot_live.live.scheduler.Forecast` one control period at a
+    time, while its poses are known (the content reaches them). In steady state that is one new
+    pose a tick, or none while the content ends sooner (the next beat not announced yet); after a
+    push the forecast is taken again from the present and the newly known ticks come at once.
+    Ticks predicted before a push are not predicted again (a sink has them already).
+
+    Parameters
+    ----------
+    scheduler : Scheduler
+    period_s : float
+        The control period.
+    ticks : list of int
+        Per asking sink, how many ticks ahead it looks.
+    """
+
+    def __init__(self, scheduler: Scheduler, period_s: float, ticks: list[int]) -> None:
+        self.scheduler = scheduler
+        self.period_s = float(period_s)
+        self.ticks = [int(n) for n in ticks]
+        self.horizon = -1
+        self.frames: deque = deque()  # (tick, ScheduledPose) for the ticks after the present, in order
+        self._forecast: Forecast | None = None  # at the horizon
+        self._segments = -1  # the scheduler's segments when the forecast was taken
+        self._blocked = False  # the tick after the horizon is not known (until the next push)
+        self._sent = [-1] * len(self.ticks)  # per sink: the last tick handed to it
+
+    def update(self, k: int) -> None:
+        """Predict what became known since the last tick; call right after tick ``k``'s pose."""
+        while self.frames and self.frames[0][0] <= k:
+            self.frames.popleft()
+        pushed = self._segments != self.scheduler.n_segments
+        if self._blocked and not pushed:
+            return  # without a new beat nothing more becomes known
+        if (pushed or self._forecast is None or self.horizon < k) and not self._take(k):
+            return
+        fc, end = self._forecast, k + max(self.ticks)
+        while self.horizon < end:
+            probe = fc.copy()
+            pose = probe.pose_at((self.horizon + 1) * self.period_s)
+            if not pose.known:
+                self._blocked = True
+                break
+            fc = probe
+            self.horizon += 1
+            self.frames.append((self.horizon, pose))
+        self._forecast = fc
+
+    def _take(self, k: int) -> bool:
+        """A new forecast from the present (tick ``k``), stepped through the ticks predicted
+        already; False when one of them is no longer known."""
+        fc = Forecast(self.scheduler)
+        self._segments, self._blocked, self._forecast = fc.segments, False, None
+        for j in range(k + 1, self.horizon + 1):
+            if not fc.pose_at(j * self.period_s).known:
+                self._blocked = True
+                return False
+        self.horizon = max(self.horizon, k)
+        self._forecast = fc
+        return True
+
+    def frames_for(self, i: int, k: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        """``(rotations, root_translation, time_s)`` of the ticks sink ``i`` has not had yet, up to
+        ``k`` plus its own look-ahead, in order."""
+        last, out = k + self.ticks[i], []
+        for j, p in self.frames:
+            if self._sent[i] < j <= last:
+                out.append((p.rotations, p.root_translation, p.time_s))
+                self._sent[i] = j
+        return out
+
+
 class ControlLoop:
     """Fixed-rate pose emission from a :class:`Scheduler` to sinks.
 
@@ -114,7 +197,8 @@ class ControlLoop:
     ----------
     scheduler : Scheduler
     sinks : list
-        Objects with ``send(rotations (24, 3, 3), root_translation (3,), time_s)``.
+        Objects with ``send(rotations (24, 3, 3), root_translation (3,), time_s)``; one with
+        ``look_ahead_s`` > 0 is called with ``ahead=`` too (:class:`LookAhead`).
     rate_hz : float
         Ticks per second, up to 200 (default 50).
     realtime_priority : int, optional
@@ -142,6 +226,11 @@ class ControlLoop:
             raise ConfigError(f"control lead (lead_s) must be in [0, 0.5] s, got {lead_s}")
         self.lead_s = float(lead_s)
         self.stats = ControlStats()
+        asking = [(i, look_ahead_ticks(getattr(s, "look_ahead_s", 0.0) or 0.0, self.rate_hz))
+                  for i, s in enumerate(self.sinks)]
+        asking = [(i, n) for i, n in asking if n > 0]
+        self._ahead_of = {i: j for j, (i, _) in enumerate(asking)}  # sink index -> its index in the look-ahead
+        self.look_ahead = LookAhead(scheduler, self.period_s, [n for _, n in asking]) if asking else None
         self.end_s: float | None = None  # real time: no tick after this stream time (the music's end)
         self.next_tick = 0
         self.last_pose: ScheduledPose | None = None
@@ -165,8 +254,16 @@ class ControlLoop:
         ``emitted_s`` is the stream time it actually leaves (``time_s`` when not given).
         """
         pose = self.scheduler.pose_at(time_s)
-        for sink in self.sinks:
-            sink.send(pose.rotations, pose.root_translation, pose.time_s)
+        ahead = self.look_ahead
+        if ahead is not None:
+            k = round(time_s / self.period_s)
+            ahead.update(k)
+        for i, sink in enumerate(self.sinks):
+            if ahead is not None and i in self._ahead_of:
+                sink.send(pose.rotations, pose.root_translation, pose.time_s,
+                          ahead=ahead.frames_for(self._ahead_of[i], k))
+            else:
+                sink.send(pose.rotations, pose.root_translation, pose.time_s)
         self.stats.ticks += 1
         self.last_pose = pose
         with self._lock:

@@ -17,6 +17,13 @@ a thread the machine pre-empted) then costs nothing unless it outlasts the lead,
 does no work that delays its own wake-ups (the simulator's physics, several milliseconds per pose,
 runs in the sink's process; when it ran in the clock's, the busy process woke up to 20 ms late).
 
+Look-ahead (``look_ahead_s`` > 0, for a child sink that asks for it, :class:`mdot_live.live.sinks.PoseSink`):
+each tick's row carries, after the pose, the look-ahead poses the control loop handed over with it
+(a count, then per pose its time after the tick's, float32, and the pose), through the same ring
+and the same sequence-locked slot; the child's sink is called with ``ahead=``. The frames of a pose
+the child had no time for are lost with it (:class:`~mdot_live.live.sinks.LookAheadBuffer` fills
+the gap).
+
 Why a process and not a thread: pybullet's physics then holds no lock the control thread needs
 (the GIL), and its allocations no longer fragment the live process's malloc arenas (a 10-minute
 soak grew 48-67 MiB with the simulator on a thread).
@@ -53,10 +60,45 @@ from mdot_live.live.clock import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, N
 from mdot_live.core.errors import ConfigError, MdotError
 from mdot_live.core.motion import POSE_ROW
 from mdot_live.core.skeleton import NUM_JOINTS
+from mdot_live.live.sinks import look_ahead_ticks
 
-__all__ = ["ProcessSink"]
+__all__ = ["ProcessSink", "pack_row", "row_length", "unpack_row"]
 
 _ROT = NUM_JOINTS * 9
+_FRAME = 1 + POSE_ROW  # a look-ahead pose in a row: its time after the tick's, then the pose
+
+
+def row_length(ahead: int) -> int:
+    """Floats in a shared row carrying a pose and up to ``ahead`` look-ahead poses."""
+    return POSE_ROW + 1 + ahead * _FRAME
+
+
+def pack_row(row: np.ndarray, rotations: np.ndarray, root_translation: np.ndarray, time_s: float,
+             ahead=()) -> None:
+    """Write a pose and its look-ahead frames ``(rotations, root_translation, time_s)`` into ``row``
+    (float32, :func:`row_length`; ConfigError when they do not fit)."""
+    capacity = (len(row) - POSE_ROW - 1) // _FRAME
+    if len(ahead) > capacity:
+        raise ConfigError(f"{len(ahead)} look-ahead poses in one tick, the shared row holds {capacity}")
+    row[:_ROT] = np.asarray(rotations, dtype=np.float32).reshape(-1)
+    row[_ROT:POSE_ROW] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
+    row[POSE_ROW] = len(ahead)
+    for i, (rot, root, t) in enumerate(ahead):
+        base = POSE_ROW + 1 + i * _FRAME
+        row[base] = float(t) - float(time_s)
+        row[base + 1:base + 1 + _ROT] = np.asarray(rot, dtype=np.float32).reshape(-1)
+        row[base + 1 + _ROT:base + _FRAME] = np.asarray(root, dtype=np.float32).reshape(-1)
+
+
+def unpack_row(row: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray, list]:
+    """:func:`pack_row`'s pose ``(24, 3, 3)``, root translation ``(3,)`` and look-ahead frames."""
+    frames = []
+    for i in range(int(row[POSE_ROW])):
+        base = POSE_ROW + 1 + i * _FRAME
+        frames.append((row[base + 1:base + 1 + _ROT].reshape(NUM_JOINTS, 3, 3), row[base + 1 + _ROT:base + _FRAME],
+                       float(time_s) + float(row[base])))
+    return row[:_ROT].reshape(NUM_JOINTS, 3, 3), row[_ROT:POSE_ROW], frames
+
 
 def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]:
     """(sequence, pose, time) of the newest complete pose in the slot (retried while being written)."""
@@ -91,10 +133,14 @@ def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn)
                 if closing or not wait_for_bell(bell, parent_pid):
                     break
                 continue
-            seq, pose, t = _read_slot(slot, time_s, state)
+            seq, row, t = _read_slot(slot, time_s, state)
             state[SKIPPED] += (seq - taken) // 2 - 1
             taken = seq
-            sink.send(pose[:_ROT].reshape(NUM_JOINTS, 3, 3), pose[_ROT:], t)
+            rot, root, ahead = unpack_row(row, t)
+            if len(row) > row_length(0):  # the sink asked for a look-ahead
+                sink.send(rot, root, t, ahead=ahead)
+            else:
+                sink.send(rot, root, t)
             state[SENT] += 1
     except BaseException as exc:
         message = error_message(exc)
@@ -194,9 +240,14 @@ class ProcessSink:
 
     def __init__(self, factory: Callable, kwargs: dict | None = None, *, name: str = "sink",
                  open_timeout_s: float = 120.0, close_timeout_s: float = 60.0, clocked: bool = False,
-                 ring_slots: int = 64, holds_hardware: bool = False) -> None:
+                 ring_slots: int = 64, holds_hardware: bool = False, look_ahead_s: float = 0.0,
+                 rate_hz: float | None = None) -> None:
         if ring_slots < 4:
             raise ConfigError(f"{name} process: ring_slots must be at least 4, got {ring_slots}")
+        if look_ahead_s > 0 and not (rate_hz or 0) > 0:
+            raise ConfigError(f"{name} process: a look-ahead needs the control rate (rate_hz)")
+        self.look_ahead_s = float(look_ahead_s)
+        self.ahead_capacity = look_ahead_ticks(look_ahead_s, rate_hz) if look_ahead_s > 0 else 0
         self.factory = factory
         self.kwargs = dict(kwargs or {})
         self.name = name
@@ -315,7 +366,8 @@ class ProcessSink:
         if self._sink is not None:
             return self
         ctx = mp.get_context("spawn")
-        row, time_s = ctx.RawArray("f", POSE_ROW), ctx.RawValue("d", 0.0)
+        width = row_length(self.ahead_capacity)
+        row, time_s = ctx.RawArray("f", width), ctx.RawValue("d", 0.0)
         self._state = ctx.RawArray("q", N_COUNTERS)
         self._bell = ctx.Semaphore(0)
         self._final = None
@@ -324,10 +376,11 @@ class ProcessSink:
         self.pid = self._sink.pid
         if not self.clocked:
             self._writer = SlotWriter(row, time_s, self._state, self._bell)
+            self._scratch = np.zeros(width, np.float32)
             return self
         n = self.ring_slots
-        ring = (ctx.RawArray("f", n * POSE_ROW), ctx.RawArray("q", n), ctx.RawArray("d", n), ctx.RawArray("d", 3))
-        self._ring_poses = np.frombuffer(ring[0], dtype=np.float32).reshape(n, POSE_ROW)
+        ring = (ctx.RawArray("f", n * width), ctx.RawArray("q", n), ctx.RawArray("d", n), ctx.RawArray("d", 3))
+        self._ring_poses = np.frombuffer(ring[0], dtype=np.float32).reshape(n, width)
         self._ring_tags = np.frombuffer(ring[1], dtype=np.int64)
         self._ring_tags[:] = -1
         self._ring_times = np.frombuffer(ring[2], dtype=np.float64)
@@ -381,14 +434,16 @@ class ProcessSink:
             return False
         raise outcome["error"]
 
-    def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float) -> None:
+    def send(self, rotations: np.ndarray, root_translation: np.ndarray, time_s: float, ahead=()) -> None:
         """Hand the newest pose to the child, or queue it for its time (clocked); returns at once
-        and raises a child's error, if any."""
+        and raises a child's error, if any. ``ahead``: its look-ahead frames (``look_ahead_s``)."""
         if self._sink is None:
             self.open()
         self._check()
+        ahead = () if ahead is None else ahead
         if not self.clocked:
-            self._writer.send(rotations, root_translation, time_s)
+            pack_row(self._scratch, rotations, root_translation, time_s, ahead)
+            self._writer.send(self._scratch, time_s)
             return
         if self._period_s is None:
             raise RuntimeError(f"{self._label()}: start_clock() before queueing poses")
@@ -397,8 +452,7 @@ class ProcessSink:
             return  # a tick already queued
         slot = tick % self.ring_slots
         self._ring_tags[slot] = -1  # being written
-        self._ring_poses[slot, :_ROT] = np.asarray(rotations, dtype=np.float32).reshape(-1)
-        self._ring_poses[slot, _ROT:] = np.asarray(root_translation, dtype=np.float32).reshape(-1)
+        pack_row(self._ring_poses[slot], rotations, root_translation, time_s, ahead)
         self._ring_times[slot] = time_s
         self._ring_tags[slot] = tick
         self._cstate[LAST] = tick
@@ -413,6 +467,9 @@ class ProcessSink:
             raise RuntimeError(f"{self._label()} is not clocked")
         if self._sink is None:
             self.open()
+        if look_ahead_ticks(self.look_ahead_s, 1.0 / period_s) > self.ahead_capacity:
+            raise ConfigError(f"{self._label()}: its rows hold {self.ahead_capacity} look-ahead poses, a "
+                              f"{self.look_ahead_s:g} s look-ahead at {1.0 / period_s:g} Hz needs more (rate_hz)")
         self._clock_values[0], self._clock_values[1] = float(start_wall_s), float(period_s)
         self._clock_values[2] = float(realtime_priority or 0)
         self._period_s = float(period_s)

@@ -32,12 +32,19 @@ accent's phase, so the slowest instant of the motion (a dance beat in the paper'
 5.6) lands on the music beat. When no reachable accent is known the previous beat's offset is
 kept (dancers accent consistently). Causality limits it: an accent later than the beat can only be
 aimed at when the tracker announces the beat early enough for the poses to exist beforehand.
+
+Look-ahead: :class:`Forecast` (and :meth:`Scheduler.peek`) plays a copy of the playback state
+forward, so the control loop can tell a sink what playback will produce at coming ticks if no new
+beat arrives, without changing what :meth:`Scheduler.pose_at` returns. A pose is ``known`` while
+the dance is on and its content reaches past it: beyond the last key pose (the generator's next
+beat not announced yet) or after the beats stopped, what playback will do depends on what comes.
 """
 
 from __future__ import annotations
 
 import threading
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +53,7 @@ from mdot_live.core import rotations as R
 from mdot_live.core.errors import ConfigError, DataError
 from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
 
-__all__ = ["POSES_PER_BEAT", "Scheduler", "ScheduledPose", "idle_pose", "schedule_offline"]
+__all__ = ["Forecast", "POSES_PER_BEAT", "Scheduler", "ScheduledPose", "idle_pose", "schedule_offline"]
 
 POSES_PER_BEAT = 10
 
@@ -65,6 +72,9 @@ class ScheduledPose:
         Content phase in beats (``floor(phase)`` is the segment being danced).
     dance_weight : float
         1 dancing, 0 idle, in between while fading.
+    known : bool
+        Playback plays this pose whatever beat is announced next, up to re-timing: the dance is on
+        (not idle, not fading for want of beats) and not held back by the end of the key poses.
     """
 
     time_s: float
@@ -72,6 +82,7 @@ class ScheduledPose:
     root_translation: np.ndarray
     phase: float
     dance_weight: float
+    known: bool = True
 
 
 def _stance_axis_angle() -> np.ndarray:
@@ -189,6 +200,7 @@ class Scheduler:
         self.weight = 0.0
         self._t_prev: float | None = None
         self._needs_anchor = True
+        self._known = False
         self._idle_trans = np.asarray(idle_root_translation, dtype=np.float64)
         self._idle_rot = None if idle_rotations is None else np.asarray(idle_rotations, dtype=np.float64)
 
@@ -345,10 +357,40 @@ class Scheduler:
     def pose_at(self, time_s: float) -> ScheduledPose:
         """Advance playback to ``time_s`` (stream seconds, non-decreasing) and return the pose there."""
         with self._lock:
-            dt = 0.0 if self._t_prev is None else max(time_s - self._t_prev, 0.0)
-            self._t_prev = time_s
-            self._advance(time_s, dt)
-            return self._pose(time_s)
+            return self._step(time_s)
+
+    def peek(self, times_s: Iterable[float]) -> list[ScheduledPose]:
+        """The poses playback would return at ``times_s`` (increasing, not before the last tick),
+        stepped at exactly those times, if no new beat arrived; changes nothing here."""
+        forecast = Forecast(self)
+        return [forecast.pose_at(t) for t in times_s]
+
+    def _fork(self) -> Scheduler:
+        """A copy of this scheduler's playback (lock held), to be stepped on its own.
+
+        Playback state (``phase``, ``rate``, ``weight``, ``_t_prev``, ``_needs_anchor``,
+        ``_planned_rate``, ``_replan``, ``goal_time_s``, ``goal_phase``, ``_known``) is numbers,
+        copied; ``_idle_trans`` is copied, ``goals`` starts empty (a forecast's goals are not this
+        scheduler's). The key poses and the beat grid are shared: only :meth:`push` changes them,
+        and it replaces the arrays rather than writing into them.
+        """
+        fork = object.__new__(Scheduler)
+        fork.__dict__.update(self.__dict__)
+        fork._lock = threading.Lock()
+        fork.goals = []
+        fork._recent_offsets = deque(self._recent_offsets, maxlen=self._recent_offsets.maxlen)
+        fork._idle_trans = self._idle_trans.copy()
+        return fork
+
+    def _step(self, time_s: float) -> ScheduledPose:
+        """:meth:`pose_at`'s work (lock held). The time is taken as a Python float, so that the
+        arithmetic (numpy's promotion of a float32 array by a float64 scalar) does not depend on
+        the caller's type."""
+        time_s = float(time_s)
+        dt = 0.0 if self._t_prev is None else max(time_s - self._t_prev, 0.0)
+        self._t_prev = time_s
+        self._advance(time_s, dt)
+        return self._pose(time_s)
 
     def _advance(self, t: float, dt: float) -> None:
         has_content = len(self._kf_phase) > 0
@@ -379,7 +421,10 @@ class Scheduler:
             alpha = 1.0 - np.exp(-dt / self.rate_smoothing_s) if dt > 0 else 0.0
             self.rate += (self._planned_rate - self.rate) * alpha
             room = self._kf_phase[-1] - self.phase
+            held = room / self.content_margin_s < self.rate  # slowed by the end of the content
             self.rate = max(0.0, min(self.rate, room / self.content_margin_s))
+        else:
+            held = True
         if dancing:
             fade_in = min(self.fade_in_s, d)
             self.weight = min(1.0, self.weight + dt / fade_in) if fade_in > 0 else 1.0
@@ -387,6 +432,7 @@ class Scheduler:
             self.weight = max(0.0, self.weight - dt / self.fade_out_s) if self.fade_out_s > 0 else 0.0
             if self.weight <= 0.0:
                 self._needs_anchor = True
+        self._known = bool(dancing and not held)
 
     def _dance_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Slerp (rotations) and linear interpolation (translation) between the key poses around
@@ -412,7 +458,38 @@ class Scheduler:
             rot, trans = idle_pose(t, self._idle_trans, self._idle_rot)
         return ScheduledPose(time_s=float(t), rotations=np.asarray(rot, dtype=np.float32),
                              root_translation=np.asarray(trans, dtype=np.float32), phase=float(self.phase),
-                             dance_weight=float(w))
+                             dance_weight=float(w), known=self._known)
+
+
+class Forecast:
+    """What playback would do from the scheduler's present on if no new beat arrived.
+
+    A copy of the playback state taken under the scheduler's lock (:meth:`Scheduler._fork`),
+    stepped by the same code as :meth:`Scheduler.pose_at`, so with no push in between its poses
+    are bit-identical to the ones playback will return at the same tick times. It never touches
+    the scheduler again (no lock needed to step it). ``segments``: the scheduler's segment count
+    when it was taken (a push since makes it stale).
+    """
+
+    def __init__(self, scheduler: Scheduler) -> None:
+        with scheduler._lock:
+            self._s = scheduler._fork()
+        self.segments = self._s.n_segments
+
+    def copy(self) -> Forecast:
+        """An independent copy (to try a step and keep it only if its pose is known)."""
+        other = object.__new__(Forecast)
+        other._s, other.segments = self._s._fork(), self.segments
+        return other
+
+    @property
+    def time_s(self) -> float | None:
+        """Stream time of the last pose stepped to (the scheduler's last tick when just taken)."""
+        return self._s._t_prev
+
+    def pose_at(self, time_s: float) -> ScheduledPose:
+        """Step the copy to ``time_s`` (non-decreasing) and return the pose there."""
+        return self._s._step(time_s)
 
 
 def schedule_offline(rotations: np.ndarray, root_translation: np.ndarray, beat_times_s: np.ndarray, *,
