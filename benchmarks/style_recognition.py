@@ -1,11 +1,15 @@
-"""Benchmark the live style recogniser against today's rule, on the same dance songs, in one run.
+"""Benchmark the live style recogniser against the one before it and today's rule, on the same dance songs, in one run.
 
-(a) the recogniser, leave-one-song-out (each song scored by a model, and hyperparameters, that never
-saw it: ``training.train_style.cross_validate``), its first decision (by 8 s of music) and its style
-after the one allowed revision; (b) the rule ``Performance`` used before it: the tracker's
-``style_guess`` from meter and tempo once it has a meter, else after 8 beats 4/4 and the tempo (it
-is untrained, so it needs no folds). Both listen from the start of each song's danced span. The
-paired comparison counts the songs only one of them gets right (exact two-sided sign test on those).
+(a) the meter-first recogniser (shipped) and (b) the recogniser before it (one shrinkage LDA over
+eight features, ``kind="lda8"``), each leave-one-song-out: every song is scored by a model, and
+choices made by an inner CV, that never saw it (``training.train_style.cross_validate``); their
+first decision (by 8 s of music) and their style after the one allowed revision; (c) the rule
+``Performance`` used before both: the tracker's ``style_guess`` from meter and tempo once it has a
+meter, else after 8 beats 4/4 and the tempo (untrained, so it needs no folds); (d) "always waltz",
+the majority class. All listen from the start of each song's danced span. Per class: recall of the
+first decision, balanced accuracy, confusion matrix; meter: waltz = 3/4. The paired comparisons
+count the songs only one of two gets right (exact two-sided sign test on those). CPU: the
+recogniser's own updates (process time), per second of audio.
 
 Usage::
 
@@ -28,6 +32,8 @@ if str(ROOT) not in sys.path:
 import training.train_style as ts  # noqa: E402
 from mdot_live.audio.features import FeatureConfig  # noqa: E402
 
+STYLES = ts.STYLES
+
 
 def sign_test(b: int, c: int) -> float:
     n = b + c
@@ -37,35 +43,79 @@ def sign_test(b: int, c: int) -> float:
     return min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2**n)
 
 
+def scores(truth: list[str], said: list[str | None]) -> dict:
+    """Right count, per-class recall, balanced accuracy, confusion, meter right (waltz = 3/4)."""
+    conf = {a: {b: 0 for b in STYLES} for a in STYLES}
+    for t, s in zip(truth, said):
+        if s is not None:
+            conf[t][s] += 1
+    present = [st for st in STYLES if st in truth]
+    recall = {st: (conf[st][st], truth.count(st)) for st in present}
+    meter = [s is not None and ts.METER[s] == ts.METER[t] for t, s in zip(truth, said)]
+    m3 = [m for m, t in zip(meter, truth) if ts.METER[t] == 3]
+    m4 = [m for m, t in zip(meter, truth) if ts.METER[t] == 4]
+    return {"right": [s == t for t, s in zip(truth, said)], "recall": recall,
+            "balanced": float(np.mean([a / n for a, n in recall.values()])), "confusion": conf,
+            "meter": meter, "meter_balanced": 0.5 * (np.mean(m3) + np.mean(m4)), "m3": (sum(m3), len(m3)),
+            "m4": (sum(m4), len(m4))}
+
+
+def report(name: str, truth: list[str], said: list[str | None]) -> dict:
+    s = scores(truth, said)
+    n = len(truth)
+    print(f"{name}: style {sum(s['right'])}/{n} = {sum(s['right']) / n:.1%}, balanced accuracy {s['balanced']:.1%} "
+          f"(" + ", ".join(f"{st} {a}/{k}" for st, (a, k) in s["recall"].items()) + f"); meter {sum(s['meter'])}/{n}"
+          f" = {sum(s['meter']) / n:.1%} (3/4 {s['m3'][0]}/{s['m3'][1]}, 4/4 {s['m4'][0]}/{s['m4'][1]}, "
+          f"balanced {s['meter_balanced']:.1%})")
+    print("    confusion (rows true, columns decided): " + "; ".join(
+        f"{a}: " + " ".join(f"{b}={v}" for b, v in row.items() if v) for a, row in s["confusion"].items() if a in truth))
+    return s
+
+
+def paired(a_name: str, a: list[bool], b_name: str, b: list[bool], what: str = "style") -> None:
+    only_a = sum(x and not y for x, y in zip(a, b))
+    only_b = sum(y and not x for x, y in zip(a, b))
+    print(f"  paired {what}, {a_name} vs {b_name} (same {len(a)} songs): {a_name} alone right {only_a}, "
+          f"{b_name} alone right {only_b}, sign test p = {sign_test(only_a, only_b):.2g}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--fallback", choices=("best", "rule"), default="best", help="the recogniser's fallback when unsure")
+    ap.add_argument("--fallback", choices=("best", "rule"), default="best", help="the recognisers' fallback when unsure")
     args = ap.parse_args(argv)
     ts.RECOGNISER_SETTINGS["fallback"] = args.fallback
     config = FeatureConfig()
+    meter = ts.gtzan_meter_score(config)
     songs = ts.load_songs(config)
     examples = ts.build_examples(songs, config)
-    rows = ts.cross_validate(songs, examples, config, verbose=False)
-    s = ts.summarise(rows)
-    n = s["n"]
-    print(f"\n{'song':11s} {'style':8s} {'recogniser (t s)':24s} {'after revision':15s} {'rule (t s)':18s}")
-    for r in rows:
-        f, rule = r["first"], r["rule"]
-        print(f"{r['song']:11s} {r['style']:8s} {f.style + (' [unsure]' if f.recognised == 'unsure' else ''):15s} "
-              f"{f.time_s:5.1f}   {r['final'].style:15s} {(rule[0] if rule else '-'):9s} "
-              f"{(rule[1] if rule else float('nan')):5.1f}")
-    print()
-    ts.print_summary(s)
-    rt = s["rule_times"]
-    print(f"today's rule: {s['rule']}/{n} = {s['rule'] / n:.1%}, decided in {len(rt)}/{n} songs by the end of "
-          f"the 9 s looked at, median {np.median(rt):.1f} s, max {rt.max():.1f} s; its meter at 8 s "
-          f"(4/4 when none) {s['rule_meter']}/{n}")
-    rec_ok = [r["first"].style == r["style"] for r in rows]
-    rule_ok = [r["rule"] is not None and r["rule"][0] == r["style"] for r in rows]
-    b = sum(a and not c for a, c in zip(rec_ok, rule_ok))
-    c = sum(c and not a for a, c in zip(rec_ok, rule_ok))
-    print(f"paired (first decision vs rule, same {n} songs): recogniser alone right {b}, rule alone right {c}, "
-          f"sign test p = {sign_test(b, c):.2g}")
+    new = ts.cross_validate(songs, examples, config, verbose=False, meter=meter)
+    old = ts.cross_validate(songs, examples, config, verbose=False, kind="lda8")
+    print(f"\n{'song':11s} {'style':8s} {'meter first (t s)':22s} {'revised':9s} {'before it (t s)':22s} "
+          f"{'revised':9s} {'rule':8s}")
+    for r, o in zip(new, old):
+        f, g, rule = r["first"], o["first"], r["rule"]
+        print(f"{r['song']:11s} {r['style']:8s} {f.style + (' [unsure]' if f.recognised == 'unsure' else ''):16s}"
+              f"{f.time_s:4.1f}  {r['final'].style:9s} {g.style + (' [unsure]' if g.recognised == 'unsure' else ''):16s}"
+              f"{g.time_s:4.1f}  {o['final'].style:9s} {rule[0] if rule else '-':8s}")
+    truth = [r["style"] for r in new]
+    n = len(truth)
+    print(f"\nleave-one-song-out, {n} folds of one song; first decision by {ts.STYLE_DECIDE_BY_S:.0f} s of music:")
+    s_new = report("meter first, first decision", truth, [r["first"].style for r in new])
+    report("meter first, after its one revision", truth, [r["final"].style for r in new])
+    s_old = report("before it (lda8), first decision", truth, [r["first"].style for r in old])
+    report("before it (lda8), after its one revision", truth, [r["final"].style for r in old])
+    s_rule = report("today's rule (tracker's meter and tempo)", truth, [r["rule"][0] if r["rule"] else None for r in new])
+    s_maj = report("always waltz (majority)", truth, ["waltz"] * n)
+    for name, rows in (("meter first", new), ("before it", old)):
+        t = np.array([r["first"].time_s for r in rows])
+        cpu = sum(r["cpu_s"] for r in rows) / sum(r["audio_s"] for r in rows)
+        print(f"{name}: decided at median {np.median(t):.1f} s, max {t.max():.1f} s; "
+              f"{sum(r['first'].recognised == 'unsure' for r in rows)} unsure -> fallback, "
+              f"{sum(r['revised'] for r in rows)} revised; CPU {1000 * cpu:.2f} ms per s of audio")
+    paired("meter first", s_new["right"], "before it", s_old["right"])
+    paired("meter first", s_new["meter"], "before it", s_old["meter"], "meter")
+    paired("meter first", s_new["right"], "always waltz", s_maj["right"])
+    paired("meter first", s_new["right"], "rule", s_rule["right"])
     return 0
 
 

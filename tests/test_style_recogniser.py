@@ -1,5 +1,6 @@
 """The live style recogniser: its decision within 8 s and its hysteresis on synthetic waltz and tango
-rhythms, its weights file's errors, and the performance's note on how the style was decided."""
+rhythms (a model fitted here, and the shipped meter-first one), the bar-periodicity meter features,
+its weights file's errors, and the performance's note on how the style was decided."""
 
 from __future__ import annotations
 
@@ -8,10 +9,17 @@ import pytest
 
 from mdot_live.audio.features import FeatureConfig, extract_features
 from mdot_live.audio.synth import synth_music
-from mdot_live.beats.style_recogniser import (DEFAULT_STYLE_MODEL, FEATURES, StyleModel, StyleRecogniser,
-                                              style_features)
+from mdot_live.beats.meter import METER_FEATURES, meter_features
+from mdot_live.beats.style_recogniser import (
+    DEFAULT_STYLE_MODEL,
+    FEATURES,
+    StyleModel,
+    StyleRecogniser,
+    fold_tempo,
+    style_features,
+)
 from mdot_live.beats.tracker import OnlineBeatTracker
-from mdot_live.core.errors import CheckpointError
+from mdot_live.core.errors import CheckpointError, DataError
 
 CFG = FeatureConfig()
 STYLES = ("waltz", "tango", "cha-cha", "rumba")
@@ -99,9 +107,75 @@ def test_one_contrary_stretch_does_not_flip_it_a_long_one_revises_once(music):
 def test_shipped_weights_load():
     model = StyleModel.load()
     assert set(model.styles) == set(STYLES) and DEFAULT_STYLE_MODEL.stat().st_size < 8000
+    assert model.meter_first and model.meter_style == "waltz"
 
 
-@pytest.mark.parametrize("damage", ["missing", "half", "garbage", "other_features"])
+@pytest.mark.parametrize("style", ["waltz", "tango"])
+def test_shipped_model_hears_the_meter_of_synthetic_rhythms(music, style):
+    rec = StyleRecogniser()
+    _listen(rec, music[style][: 10 * 50])
+    d = rec.decisions[0]
+    assert d.time_s <= 8.0
+    assert (d.style == "waltz") == (style == "waltz")
+    p = np.array(list(rec.probs.values()))
+    assert abs(p.sum() - 1.0) < 1e-9 and np.all(p >= 0)
+
+
+def _bars(meter: int, period: float, seconds: float = 8.0, seed: int = 0) -> np.ndarray:
+    """Feature frames whose every column repeats with the bar: one vector on the downbeat, another on
+    the other beats, a stronger onset on the downbeat, a little noise."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * CFG.fps)
+    f = 0.05 * rng.standard_normal((n, CFG.dim))
+    down, other = rng.standard_normal(CFG.dim), rng.standard_normal(CFG.dim)
+    for k, s in enumerate(np.arange(3.0, n, period)):
+        i, e = int(round(s)), min(n, int(round(s + period)))
+        f[i:e] += down if k % meter == 0 else other
+        f[i:i + 2, CFG.onset_column] += 4.0 if k % meter == 0 else 2.0
+    return f
+
+
+@pytest.mark.parametrize("period", [25.0, 34.5, 40.0])
+def test_meter_features_are_positive_for_3_beat_bars_negative_for_4(period):
+    three = meter_features(_bars(3, period), period_frames=1.01 * period, feature_config=CFG)  # a tempo 1 % off
+    four = meter_features(_bars(4, period, seed=1), period_frames=0.99 * period, feature_config=CFG)
+    assert three.shape == four.shape == (len(METER_FEATURES),)
+    assert np.all(three > 0.2) and np.all(four < -0.2)
+    short = meter_features(_bars(3, period, seconds=1.0), period_frames=period, feature_config=CFG)
+    assert np.all(np.isfinite(short))  # too short for bars: finite (zeros), no error
+
+
+def test_fold_tempo_brings_octave_errors_into_the_ballroom_range():
+    assert fold_tempo(172.0) == 86.0 and fold_tempo(60.0) == 120.0 and fold_tempo(128.0) == 128.0
+    assert fold_tempo(140.0) == 70.0 and fold_tempo(35.0) == 70.0
+    with pytest.raises(DataError):
+        fold_tempo(0.0)
+    with pytest.raises(DataError):
+        meter_features(_bars(3, 30.0), period_frames=0.5, feature_config=CFG)
+
+
+def test_meter_first_probabilities_and_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    f = len(FEATURES)
+    model = StyleModel(styles=STYLES, mean=rng.standard_normal(f), scale=np.ones(f) + rng.random(f),
+                       coef=rng.standard_normal((4, f)), intercept=rng.standard_normal(4),
+                       meter_coef=rng.standard_normal(f), meter_intercept=0.3, info="test")
+    x = rng.standard_normal(f)
+    p = model.probabilities(x)
+    z = (x - model.mean) / model.scale
+    assert p[0] == pytest.approx(1 / (1 + np.exp(-(model.meter_coef @ z + 0.3))))
+    s = model.coef[1:] @ z + model.intercept[1:]
+    assert p[1:] == pytest.approx((1 - p[0]) * np.exp(s) / np.exp(s).sum())
+    path = tmp_path / "m.npz"
+    model.save(path)
+    back = StyleModel.load(path)
+    assert back.meter_first and back.info == "test" and back.probabilities(x) == pytest.approx(p)
+    plain = StyleModel(styles=STYLES, mean=model.mean, scale=model.scale, coef=model.coef, intercept=model.intercept)
+    plain.save(path)
+    assert not StyleModel.load(path).meter_first
+
+
+@pytest.mark.parametrize("damage", ["missing", "half", "garbage", "other_features", "meter_shape"])
 def test_bad_weights_file_is_named(tmp_path, damage):
     path = tmp_path / "style.npz"
     data = DEFAULT_STYLE_MODEL.read_bytes()
@@ -113,6 +187,11 @@ def test_bad_weights_file_is_named(tmp_path, damage):
         with np.load(DEFAULT_STYLE_MODEL) as z:
             d = {k: z[k] for k in z.files}
         d["features"] = np.array(["tempo"])
+        np.savez(path, **d)
+    elif damage == "meter_shape":
+        with np.load(DEFAULT_STYLE_MODEL) as z:
+            d = {k: z[k] for k in z.files}
+        d["meter_coef"] = d["meter_coef"][:3]
         np.savez(path, **d)
     with pytest.raises(CheckpointError) as info:
         StyleModel.load(path)

@@ -1,29 +1,39 @@
 """Train the live style recogniser (``mdot_live/assets/style_recogniser.npz``) with song-level cross-validation.
 
-``python -m training.train_style [--out PATH] [--no-write] [--quiet]``
+``python -m training.train_style [--out PATH] [--no-write] [--no-cv] [--quiet]``
 
 Data: the dance songs of ``../shared/dance_dataset`` that have audio (one folder = one song; style
 from the folder name), listened to from the start of their danced span, as a live performance
 would. Each song gives training windows of 8 s starting 0, 10, 20, ... s into its danced span (a
 fresh tracker each), with the recogniser's features read at 4, 6 and 8 s of each window.
 
-Model: shrinkage LDA over the few standardised :data:`~mdot_live.beats.style_recogniser.FEATURES`
-with uniform style priors. Each style's mean is shrunk towards a prior mean, ``kappa`` pseudo-songs
-strong: for the tempo, the centre of the style's competition tempo (WDSF: waltz 28-30 bars/min at 3
-beats, tango 31-33, cha-cha 30-32, rumba 25-27 at 4), for the other features the mean of the
-training songs of the same meter; so a style with one song (tango) or none in a training fold still
-has a place. The covariance is shrunk towards a scaled identity (``shrink``). ``kappa`` and
-``shrink`` are chosen by leave-one-song-out CV *inside* the training songs of each outer fold.
+Meter score (fixed before any dance song is used): a two-class shrinkage LDA over the
+:data:`~mdot_live.beats.meter.METER_FEATURES`, fitted on ``../shared/beat_dataset/gtzan_dev``: the
+40 excerpts, a 3/4 version of each 4/4 one (one beat of every annotated bar cut out) and a spliced
+4/4 control (every third bar cut out, so that splices alone do not read as 3/4); its shrinkage by
+leave-one-excerpt-out CV there (all versions of an excerpt in one fold).
+
+Model (meter first, :class:`~mdot_live.beats.style_recogniser.StyleModel`): ``P(3/4)`` = the waltz,
+a two-class LDA (equal priors) on the meter score, optionally with the folded tempo, or on the raw
+meter features and the folded tempo; then the 4/4 styles by a shrinkage LDA (uniform priors) on
+the folded tempo, optionally with onset and timbre features. There each style's mean is shrunk
+towards a prior mean, ``kappa`` pseudo-songs strong: for the tempo, the centre of the style's
+competition tempo (WDSF: waltz 28-30 bars/min at 3 beats, tango 31-33, cha-cha 30-32, rumba 25-27
+at 4), for the other features the mean of the 4/4 training songs; so a style with one song (tango)
+or none in a training fold still has a place. Covariances are shrunk towards a scaled identity
+(``shrink``). Each stage's feature set and shrinkage (and ``kappa``) are chosen by leave-one-song-out
+CV *inside* the training songs of each outer fold (balanced accuracy, then log loss).
+``kind="lda8"`` is the recogniser before it (shipped until 18 Dec 2026): one shrinkage LDA over the
+first eight features, for the same-run comparison of ``benchmarks/style_recognition.py``.
 
 Cross-validation: leave one song out. The scored song is never in the training fold nor in the
 inner CV that chose the fold's hyperparameters; its whole danced span is run through the live
 recogniser (the tracker, the features, the decision rule and its one revision) built from the
-fold's model. Meter: the tracker's meter at the decision (4/4 when it has none; it is not trained
-here) and the recogniser's (waltz = 3/4) on the dance songs, and on the 40 GTZAN excerpts of
-``../shared/beat_dataset/gtzan_dev`` (meter = the largest beat-in-bar of their ``.beats`` file; a
-2 counts as "not 3/4") with the model trained on all dance songs (no GTZAN excerpt is trained on
-here; the tracker's beat networks were trained on them and on 27 of the 39 dance songs:
-docs/beats.md). Finally the model is trained on all songs, hyperparameters by LOSO CV over them.
+fold's model. Meter: the recogniser's (waltz = 3/4) at its first decision, and the tracker's at
+that moment (4/4 when it has none; not trained here). GTZAN meter = the largest beat-in-bar of an
+excerpt's ``.beats`` file (38 are 4/4, one 3/4, one 2/4 counted as not 3/4); the tracker's beat
+networks were trained on those excerpts and on 27 of the 39 dance songs (docs/beats.md). Finally
+the model is trained on all songs, its choices by LOSO CV over them.
 """
 
 from __future__ import annotations
@@ -32,15 +42,24 @@ import argparse
 import hashlib
 import json
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mdot_live.audio.features import FeatureConfig, extract_features, load_audio
+from mdot_live.beats.meter import METER_FEATURES
 from mdot_live.beats.style import style_guess
-from mdot_live.beats.style_recogniser import (DEFAULT_STYLE_MODEL, FEATURES, STYLE_DECIDE_BY_S, WINDOW_S,
-                                              StyleModel, StyleRecogniser, style_features)
+from mdot_live.beats.style_recogniser import (
+    DEFAULT_STYLE_MODEL,
+    FEATURES,
+    STYLE_DECIDE_BY_S,
+    WINDOW_S,
+    StyleModel,
+    StyleRecogniser,
+    style_features,
+)
 from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset, shared_dance_dataset
 from training.folds import check_folds
@@ -55,6 +74,14 @@ LISTEN_S = 60.0  # of each song's danced span run through the live recogniser wh
 KAPPAS = (0.5, 2.0, 8.0)
 SHRINKS = (0.1, 0.4, 0.8)
 STEP_FRAMES = 10  # frames fed per tracker call (0.2 s)
+OLD_FEATURES = FEATURES[:8]  # the inputs of the recogniser before the meter-first one (kind "lda8")
+FOLDED = "log2_tempo_folded"
+#: stage 1 (3/4 or not) candidates: names of FEATURES, or "meter_score" (the GTZAN-fitted meter LDA)
+METER_SETS = (("meter_score",), ("meter_score", FOLDED), METER_FEATURES + (FOLDED,))
+#: stage 2 (which 4/4 style) candidates
+FOUR_SETS = ((FOLDED,), (FOLDED, "onset_ac_half", "onset_ac_2", "onset_peakiness", "mfcc1"))
+GTZAN_SHRINKS = (0.1, 0.3, 0.6)
+GTZAN_WINDOWS_S = (0.0, 10.0)
 
 
 @dataclass
@@ -106,15 +133,61 @@ def load_songs(config: FeatureConfig, verbose: bool = True) -> list[Song]:
     return songs
 
 
-def gtzan_clips(config: FeatureConfig) -> list[tuple[str, int, np.ndarray]]:
-    """(name, meter, frames) of the annotated GTZAN excerpts; meter = the largest beat-in-bar."""
+def splice(y: np.ndarray, sr: int, keep: list[tuple[float, float]], fade_s: float = 0.01) -> np.ndarray:
+    """The spans ``keep`` (s) of ``y`` joined end to end, with a ``fade_s`` cross-fade at each join."""
+    parts = [y[int(a * sr):int(b * sr)] for a, b in keep if b > a]
+    out, n = parts[0].copy(), int(fade_s * sr)
+    ramp = np.linspace(0.0, 1.0, n, dtype=np.float32)
+    for p in parts[1:]:
+        if len(p) > n and len(out) > n:
+            out[-n:] = out[-n:] * (1 - ramp) + p[:n] * ramp
+            p = p[n:]
+        out = np.concatenate([out, p])
+    return out
+
+
+def meter_versions(y: np.ndarray, sr: int, beats: np.ndarray, cut_beat: int, pre_s: float = 0.02) -> dict:
+    """A 4/4 excerpt's 3/4 version (beat ``cut_beat`` of every bar cut out) and a spliced 4/4 control
+    (every third bar cut out); ``beats``: rows (time s, beat in bar). Cuts fall ``pre_s`` before beats."""
+    t, pos = beats[:, 0], beats[:, 1].astype(int)
+    end = len(y) / sr
+    keep, start = [], 0.0
+    for k in np.flatnonzero(pos == cut_beat):
+        keep.append((start, t[k] - pre_s))
+        start = t[k + 1] - pre_s if k + 1 < len(t) else end
+    cut3 = splice(y, sr, keep + [(start, end)])
+    down = np.flatnonzero(pos == 1)
+    keep, start = [], 0.0
+    for j in range(2, len(down) - 1, 3):
+        keep.append((start, t[down[j]] - pre_s))
+        start = t[down[j + 1]] - pre_s
+    return {"cut3": cut3, "ctrl4": splice(y, sr, keep + [(start, end)])}
+
+
+def gtzan_meter_set(config: FeatureConfig) -> list[tuple[str, str, bool, np.ndarray]]:
+    """(excerpt, version, is 3/4, frames): each GTZAN excerpt, and of each 4/4 one its :func:`meter_versions`
+    (the beat cut out: 2, 3, 4 in turn). Frames cached under ``cache_dir('style')``."""
     root = shared_beat_dataset()
     if root is None or not (root / "gtzan_dev").is_dir():
         return []
     out = []
-    for audio in sorted((root / "gtzan_dev").glob("*.flac")):
+    for i, audio in enumerate(sorted((root / "gtzan_dev").glob("*.flac"))):
         beats = np.loadtxt(audio.with_suffix(".beats"), ndmin=2)
-        out.append((audio.stem, int(beats[:, 1].max()), cached_frames(audio, 0.0, None, config)))
+        meter = int(beats[:, 1].max())
+        out.append((audio.stem, "orig", meter == 3, cached_frames(audio, 0.0, None, config)))
+        if meter != 4:
+            continue
+        st = audio.stat()
+        key = json.dumps([str(audio.resolve()), st.st_size, int(st.st_mtime), "meter_versions", 2 + i % 3,
+                          config.to_dict()], sort_keys=True)
+        f = cache_dir("style") / f"{hashlib.sha1(key.encode()).hexdigest()[:16]}.npz"
+        if not f.is_file():
+            y = load_audio(audio, sr=config.sr)
+            versions = {k: extract_features(y=v, sr=config.sr, config=config)[0]
+                        for k, v in meter_versions(y, config.sr, beats, 2 + i % 3).items()}
+            np.savez(f, **versions)
+        with np.load(f) as z:
+            out += [(audio.stem, "cut3", True, z["cut3"]), (audio.stem, "ctrl4", False, z["ctrl4"])]
     return out
 
 
@@ -172,38 +245,146 @@ def song_examples(song: Song, config: FeatureConfig) -> list[dict]:
 # --------------------------------------------------------------------------- the model
 
 
-def fit_lda(X: np.ndarray, y: np.ndarray, song: np.ndarray, *, kappa: float, shrink: float) -> StyleModel:
-    """Shrinkage LDA with prior-shrunk style means (module docstring); rows of one song weigh one song together."""
-    mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
-    Z = (X - mean) / scale
+def _col(names) -> list[int]:
+    return [FEATURES.index(n) for n in names]
+
+
+def _lda2(D: np.ndarray, pos: np.ndarray, song: np.ndarray, shrink: float) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """Two-class shrinkage LDA with equal priors on the columns of ``D`` (standardised here); class means
+    from song means. Returns (v, b, mean, scale): score = ((D - mean) / scale) @ v + b, > 0 for ``pos``."""
+    m, sd = D.mean(axis=0), D.std(axis=0) + 1e-6
+    Z = (D - m) / sd
+    means, resid = [], []
+    for cls in (True, False):
+        rows = pos == cls
+        songs = np.unique(song[rows])
+        means.append(np.mean([Z[rows & (song == s)].mean(axis=0) for s in songs], axis=0))
+        resid.append(Z[rows] - Z[rows].mean(axis=0))
+    R = np.concatenate(resid)
     F = Z.shape[1]
-    # one point per song (its rows averaged) for the means; all rows for the covariance
+    S = R.T @ R / max(1, len(R) - 2)
+    S = (1 - shrink) * S + shrink * np.trace(S) / F * np.eye(F)
+    v = np.linalg.solve(S, means[0] - means[1])
+    return v, float(-v @ (means[0] + means[1]) / 2), m, sd
+
+
+@dataclass(frozen=True)
+class MeterScore:
+    """The GTZAN-fitted meter LDA: ``score = ((x[METER_FEATURES] - mean) / scale) @ coef + intercept``."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    intercept: float
+    info: str = ""
+
+    def affine(self) -> tuple[np.ndarray, float]:
+        """(a over FEATURES, c): score = x @ a + c."""
+        a = np.zeros(len(FEATURES))
+        a[_col(METER_FEATURES)] = self.coef / self.scale
+        return a, float(self.intercept - (self.mean / self.scale) @ self.coef)
+
+
+def fit_meter_score(X: np.ndarray, triple: np.ndarray, group: np.ndarray, verbose: bool = True) -> MeterScore:
+    """The meter LDA on GTZAN rows, its shrinkage by leave-one-excerpt-out CV (balanced accuracy)."""
+    Xm = X[:, _col(METER_FEATURES)]
+    best = None
+    for shrink in GTZAN_SHRINKS:
+        sc = np.zeros(len(Xm))
+        for g in np.unique(group):
+            tr = group != g
+            v, b, m, sd = _lda2(Xm[tr], triple[tr], group[tr], shrink)
+            sc[~tr] = ((Xm[~tr] - m) / sd) @ v + b
+        bal = 0.5 * (np.mean(sc[triple] > 0) + np.mean(sc[~triple] <= 0))
+        auc = float(np.mean(sc[triple][:, None] > sc[~triple][None, :]))
+        if verbose:
+            print(f"  meter score on GTZAN, shrink {shrink}: leave-one-excerpt-out balanced accuracy {bal:.3f}, AUC {auc:.3f}")
+        if best is None or bal > best[0]:
+            best = (bal, auc, shrink)
+    v, b, m, sd = _lda2(Xm, triple, group, best[2])
+    return MeterScore(m, sd, v, b, info=f"GTZAN meter LDA, shrink {best[2]}, CV balanced accuracy {best[0]:.3f}, "
+                                       f"AUC {best[1]:.3f}, {len(np.unique(group))} excerpts")
+
+
+def fit_lda(X: np.ndarray, y: np.ndarray, song: np.ndarray, *, kappa: float, shrink: float,
+            cols=OLD_FEATURES, styles=STYLES) -> StyleModel:
+    """Shrinkage LDA over ``cols`` among ``styles`` with prior-shrunk style means (module docstring); rows of
+    one song weigh one song together. Weights of other columns and styles are 0."""
+    mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
+    ci = _col(cols)
+    keep = np.isin(y, styles)
+    Z = ((X - mean) / scale)[keep][:, ci]
+    y, song = y[keep], song[keep]
+    F = Z.shape[1]
     songs = np.unique(song)
     S_mean = np.array([Z[song == s].mean(axis=0) for s in songs])
     S_style = np.array([y[song == s][0] for s in songs])
-    tempo_col = FEATURES.index("log2_tempo")
+    tempo = FOLDED if FOLDED in cols else "log2_tempo" if "log2_tempo" in cols else None
     mus, resid = [], []
-    for st in STYLES:
+    for st in styles:
         same_meter = S_mean[[METER[s] == METER[st] for s in S_style]]
-        mu0 = same_meter.mean(axis=0) if len(same_meter) else np.zeros(F)
-        mu0 = mu0.copy()
-        mu0[tempo_col] = (np.log2(WDSF_BPM[st] / 120.0) - mean[tempo_col]) / scale[tempo_col]
+        mu0 = (same_meter.mean(axis=0) if len(same_meter) else np.zeros(F)).copy()
+        if tempo is not None:
+            j, t = list(cols).index(tempo), FEATURES.index(tempo)
+            mu0[j] = (np.log2(WDSF_BPM[st] / 120.0) - mean[t]) / scale[t]
         own = S_mean[S_style == st]
-        n = len(own)
-        mu = (own.sum(axis=0) + kappa * mu0) / (n + kappa)
-        mus.append(mu)
+        mus.append((own.sum(axis=0) + kappa * mu0) / (len(own) + kappa))
         rows = Z[y == st]
         if len(rows):
             resid.append(rows - rows.mean(axis=0))
     R = np.concatenate(resid)
     S = R.T @ R / max(1, len(R) - len(resid))
     S = (1 - shrink) * S + shrink * np.trace(S) / F * np.eye(F)
-    P = np.linalg.inv(S)
     M = np.array(mus)
-    coef = M @ P
-    intercept = -0.5 * np.sum(coef * M, axis=1)
+    c = M @ np.linalg.inv(S)
+    coef, intercept = np.zeros((len(STYLES), len(FEATURES))), np.zeros(len(STYLES))
+    for k, st in enumerate(styles):
+        coef[STYLES.index(st), ci] = c[k]
+        intercept[STYLES.index(st)] = -0.5 * c[k] @ M[k]
     return StyleModel(styles=STYLES, mean=mean, scale=scale, coef=coef, intercept=intercept,
                       info=f"shrinkage LDA, kappa={kappa}, shrink={shrink}, {len(songs)} songs")
+
+
+def fit_meter_stage(X, y, song, *, meter: MeterScore, cols, shrink: float) -> tuple[np.ndarray, float]:
+    """Stage 1 (3/4 or not) as weights over ``z = (x - mean) / scale`` of the model's standardisation."""
+    A, c = [], []
+    for n in cols:
+        if n == "meter_score":
+            a, c0 = meter.affine()
+        else:
+            a, c0 = np.eye(len(FEATURES))[FEATURES.index(n)], 0.0
+        A.append(a)
+        c.append(c0)
+    A, c = np.array(A).T, np.array(c)
+    v, b, m, sd = _lda2(X @ A + c, np.array([METER[s] == 3 for s in y]), song, shrink)
+    w = A @ (v / sd)  # score = x @ w + b0
+    mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
+    return w * scale, float((c - m) @ (v / sd) + b + mean @ w)
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One fold's choices: stage 1 (meter_cols, meter_shrink), stage 2 (four_cols, kappa, shrink)."""
+
+    meter_cols: tuple
+    meter_shrink: float
+    four_cols: tuple
+    kappa: float
+    shrink: float
+
+    def __str__(self) -> str:
+        m = {1: "score", 2: "score+tempo"}.get(len(self.meter_cols), "features+tempo")
+        return (f"3/4: {m} (shrink {self.meter_shrink}), 4/4: {'tempo' if len(self.four_cols) == 1 else 'tempo+4'} "
+                f"(kappa {self.kappa}, shrink {self.shrink})")
+
+
+def fit_meter_first(X, y, song, choice: Choice, meter: MeterScore) -> StyleModel:
+    four = fit_lda(X, y, song, kappa=choice.kappa, shrink=choice.shrink, cols=choice.four_cols,
+                   styles=tuple(s for s in STYLES if METER[s] == 4))
+    w, b = fit_meter_stage(X, y, song, meter=meter, cols=choice.meter_cols, shrink=choice.meter_shrink)
+    return StyleModel(styles=STYLES, mean=four.mean, scale=four.scale, coef=four.coef, intercept=four.intercept,
+                      meter_coef=w, meter_intercept=b, meter_style="waltz",
+                      info=f"meter first: {choice}; {len(np.unique(song))} songs; {meter.info}")
 
 
 def _design(examples: dict[str, list[dict]], styles: dict[str, str], names) -> tuple:
@@ -216,8 +397,12 @@ def _design(examples: dict[str, list[dict]], styles: dict[str, str], names) -> t
     return np.array(X), np.array(y), np.array(g)
 
 
+def _balanced(hits: dict, nll: dict) -> tuple[float, float]:
+    return (float(np.mean([np.mean(v) for v in hits.values()])), -float(np.mean([np.mean(v) for v in nll.values()])))
+
+
 def choose_hyper(examples, styles, names) -> tuple[float, float, float]:
-    """(kappa, shrink, inner accuracy) by leave-one-song-out CV over ``names`` only (8 s of window 0)."""
+    """Kind "lda8": (kappa, shrink, inner accuracy) by leave-one-song-out CV over ``names`` only (8 s of window 0)."""
     best = None
     for kappa in KAPPAS:
         for shrink in SHRINKS:
@@ -235,9 +420,78 @@ def choose_hyper(examples, styles, names) -> tuple[float, float, float]:
     return best[1], best[2], best[0][0] / len(names)
 
 
-def train_model(examples, styles, names) -> StyleModel:
-    kappa, shrink, _ = choose_hyper(examples, styles, names)
-    return fit_lda(*_design(examples, styles, names), kappa=kappa, shrink=shrink)
+def choose_meter_first(examples, styles, names, meter: MeterScore) -> tuple[Choice, float, float]:
+    """Each stage's choice by leave-one-song-out CV over ``names`` only (8 s of window 0, balanced accuracy
+    then log loss): stage 1 over all songs (3/4 or not), stage 2 over the 4/4 songs. Returns (choice,
+    stage-1 inner balanced accuracy, stage-2 inner balanced accuracy)."""
+    X, y, g = _design(examples, styles, names)
+    x8 = {n: examples[n][0]["x"][-1] for n in names}
+    best1 = None
+    for cols in METER_SETS:
+        for shrink in SHRINKS:
+            hits, nll = {}, {}
+            for held in names:
+                tr = g != held
+                w, b = fit_meter_stage(X[tr], y[tr], g[tr], meter=meter, cols=cols, shrink=shrink)
+                mean, scale = X[tr].mean(axis=0), X[tr].std(axis=0) + 1e-6
+                s = float(((x8[held] - mean) / scale) @ w + b)
+                three = METER[styles[held]] == 3
+                hits.setdefault(three, []).append(float((s > 0) == three))
+                nll.setdefault(three, []).append(float(np.logaddexp(0.0, -s if three else s)))
+            score = _balanced(hits, nll)
+            if best1 is None or score > best1[0]:
+                best1 = (score, cols, shrink)
+    four = [n for n in names if METER[styles[n]] == 4]
+    four_styles = tuple(s for s in STYLES if METER[s] == 4)
+    best2 = None
+    for cols in FOUR_SETS:
+        for kappa in KAPPAS:
+            for shrink in SHRINKS:
+                hits, nll = {}, {}
+                for held in four:
+                    tr = g != held
+                    m = fit_lda(X[tr], y[tr], g[tr], kappa=kappa, shrink=shrink, cols=cols, styles=four_styles)
+                    s = m.coef @ ((x8[held] - m.mean) / m.scale) + m.intercept
+                    idx = [STYLES.index(t) for t in four_styles]
+                    p = np.exp(s[idx] - s[idx].max())
+                    p /= p.sum()
+                    k = four_styles.index(styles[held])
+                    hits.setdefault(styles[held], []).append(float(np.argmax(p) == k))
+                    nll.setdefault(styles[held], []).append(float(-np.log(p[k] + 1e-9)))
+                score = _balanced(hits, nll)
+                if best2 is None or score > best2[0]:
+                    best2 = (score, cols, kappa, shrink)
+    choice = Choice(best1[1], best1[2], best2[1], best2[2], best2[3])
+    return choice, best1[0][0], best2[0][0]
+
+
+def train_model(examples, styles, names, meter: MeterScore | None = None, kind: str = "meter_first") -> StyleModel:
+    """The model of ``kind`` ("meter_first" or "lda8") on ``names``, its choices by LOSO CV over them."""
+    if kind == "lda8":
+        kappa, shrink, _ = choose_hyper(examples, styles, names)
+        return fit_lda(*_design(examples, styles, names), kappa=kappa, shrink=shrink)
+    choice, _, _ = choose_meter_first(examples, styles, names, meter)
+    return fit_meter_first(*_design(examples, styles, names), choice, meter)
+
+
+def gtzan_meter_score(config: FeatureConfig, verbose: bool = True) -> MeterScore | None:
+    """The meter LDA fitted on the GTZAN meter set (:func:`gtzan_meter_set`), windows at 0 and 10 s."""
+    X, triple, group = [], [], []
+    for clip, _, three, frames in gtzan_meter_set(config):
+        for w in GTZAN_WINDOWS_S:
+            a = int(w * config.fps)
+            if a + int(8.0 * config.fps) > len(frames):
+                continue
+            x = window_trace(frames[a:a + int(8.0 * config.fps) + 50], config)["x"]
+            X.extend(x)
+            triple += [three] * len(x)
+            group += [clip] * len(x)
+    if not X:
+        return None
+    if verbose:
+        print(f"GTZAN meter set: {len(set(group))} excerpts, {sum(triple)} 3/4 and {len(triple) - sum(triple)} "
+              f"4/4 rows (originals, 3/4 cuts, spliced 4/4 controls)")
+    return fit_meter_score(np.array(X), np.array(triple), np.array(group), verbose=verbose)
 
 
 # --------------------------------------------------------------------------- live scoring
@@ -247,23 +501,28 @@ RECOGNISER_SETTINGS: dict = {}  # keyword arguments of StyleRecogniser in the CV
 
 
 def listen(frames: np.ndarray, model: StyleModel, config: FeatureConfig, *, listen_s: float = LISTEN_S) -> dict:
-    """Run the tracker and the live recogniser over ``frames``: first decision, revision, final style."""
+    """Run the tracker and the live recogniser over ``frames``: first decision, revision, final style, and
+    the recogniser's own CPU time (``cpu_s``, its updates only) for ``audio_s`` of music."""
     tracker = OnlineBeatTracker(config)
     rec = StyleRecogniser(model, feature_config=config, **RECOGNISER_SETTINGS)
-    meter_at = None
-    for i in range(0, min(len(frames), int(listen_s * config.fps)), STEP_FRAMES):
+    meter_at, cpu, n = None, 0.0, min(len(frames), int(listen_s * config.fps))
+    for i in range(0, n, STEP_FRAMES):
         chunk = frames[i:i + STEP_FRAMES]
         tracker.push(chunk)
+        t0 = time.process_time()
         d = rec.update(chunk, tracker)
+        cpu += time.process_time() - t0
         if d is not None and meter_at is None:
             meter_at = tracker.meter
     first = rec.decisions[0] if rec.decisions else None
     return {"first": first, "final": rec.decision, "revised": rec.revised, "meter": meter_at,
-            "decisions": rec.decisions}
+            "decisions": rec.decisions, "cpu_s": cpu, "audio_s": n / config.fps}
 
 
-def cross_validate(songs: list[Song], examples: dict, config: FeatureConfig, verbose: bool = True) -> list[dict]:
-    """Leave-one-song-out: per song, the fold model's live decision (hyperparameters by inner CV)."""
+def cross_validate(songs: list[Song], examples: dict, config: FeatureConfig, verbose: bool = True, *,
+                   kind: str = "meter_first", meter: MeterScore | None = None) -> list[dict]:
+    """Leave-one-song-out: per song, the live decision of a model of ``kind`` fitted, and its choices made
+    by inner CV, on the other songs only."""
     styles = {s.name: s.style for s in songs}
     names = [s.name for s in songs]
     rows = []
@@ -271,69 +530,24 @@ def cross_validate(songs: list[Song], examples: dict, config: FeatureConfig, ver
     for s in songs:
         rest = [n for n in names if n != s.name]
         check_folds([[audio[s.name]], [audio[n] for n in rest]])  # the same recording never on both sides
-        kappa, shrink, inner = choose_hyper(examples, styles, rest)
-        model = fit_lda(*_design(examples, styles, rest), kappa=kappa, shrink=shrink)
+        if kind == "lda8":
+            kappa, shrink, inner = choose_hyper(examples, styles, rest)
+            model, how = fit_lda(*_design(examples, styles, rest), kappa=kappa, shrink=shrink), \
+                f"kappa {kappa}, shrink {shrink}, inner CV {inner:.2f}"
+        else:
+            choice, in1, in2 = choose_meter_first(examples, styles, rest, meter)
+            model, how = fit_meter_first(*_design(examples, styles, rest), choice, meter), \
+                f"{choice}; inner CV balanced {in1:.2f} / {in2:.2f}"
         r = listen(s.frames, model, config)
-        rule = examples[s.name][0]["rule"]
-        row = {"song": s.name, "style": s.style, "kappa": kappa, "shrink": shrink, "inner_acc": inner,
-               "first": r["first"], "final": r["final"], "revised": r["revised"], "meter": r["meter"],
-               "rule": rule, "rule_meter": examples[s.name][0]["meter8"]}
-        rows.append(row)
+        rows.append({"song": s.name, "style": s.style, "how": how, "rule": examples[s.name][0]["rule"],
+                     "rule_meter": examples[s.name][0]["meter8"], **r})
         if verbose:
             f = r["first"]
-            print(f"  fold {s.name:11s} ({s.style:7s}) trained on the other {len(rest)} songs "
-                  f"(kappa {kappa}, shrink {shrink}, inner CV {inner:.2f}): "
-                  f"{f.style if f else None} [{f.recognised if f else '-'}] at {f.time_s if f else float('nan'):.1f} s"
+            print(f"  fold {s.name:11s} ({s.style:7s}) {how}: {f.style if f else None} "
+                  f"[{f.recognised if f else '-'}] at {f.time_s if f else float('nan'):.1f} s"
                   f" p={f.probability if f else float('nan'):.2f}"
-                  + (f"; revised to {r['final'].style} at {r['final'].time_s:.1f} s" if r["revised"] else "")
-                  + f" | rule: {rule[0] if rule else None} at {rule[1] if rule else float('nan'):.1f} s")
+                  + (f"; revised to {r['final'].style} at {r['final'].time_s:.1f} s" if r["revised"] else ""))
     return rows
-
-
-def summarise(rows: list[dict]) -> dict:
-    n = len(rows)
-    first = sum(r["first"] is not None and r["first"].style == r["style"] for r in rows)
-    final = sum(r["final"] is not None and r["final"].style == r["style"] for r in rows)
-    rule = sum(r["rule"] is not None and r["rule"][0] == r["style"] for r in rows)
-    meter_tr = sum((r["meter"] or 4) == METER[r["style"]] for r in rows)
-    meter_rec = sum(r["first"] is not None and (3 if r["first"].style == "waltz" else 4) == METER[r["style"]]
-                    for r in rows)
-    rule_meter = sum((r["rule_meter"] or 4) == METER[r["style"]] for r in rows)
-    times = np.array([r["first"].time_s for r in rows if r["first"] is not None])
-    rtimes = np.array([r["rule"][1] for r in rows if r["rule"] is not None])
-    conf = {a: {b: 0 for b in STYLES} for a in STYLES}
-    for r in rows:
-        if r["first"] is not None:
-            conf[r["style"]][r["first"].style] += 1
-    return {"n": n, "first": first, "final": final, "rule": rule, "meter_tracker": meter_tr, "meter_rec": meter_rec,
-            "rule_meter": rule_meter, "times": times, "rule_times": rtimes, "confusion": conf,
-            "unsure": sum(r["first"] is not None and r["first"].recognised == "unsure" for r in rows),
-            "revised": sum(r["revised"] for r in rows)}
-
-
-def print_summary(s: dict) -> None:
-    n = s["n"]
-    print(f"style, decided by {STYLE_DECIDE_BY_S:.0f} s (leave-one-song-out, {n} folds of one song): "
-          f"{s['first']}/{n} = {s['first'] / n:.1%}; after the one revision {s['final']}/{n} = {s['final'] / n:.1%} "
-          f"({s['revised']} revised, {s['unsure']} unsure -> fallback)")
-    t = s["times"]
-    print(f"  decision time: median {np.median(t):.1f} s, max {t.max():.1f} s (s of music)")
-    print("  confusion (rows true, columns decided): " + "; ".join(
-        f"{a}: " + " ".join(f"{b}={v}" for b, v in row.items() if v) for a, row in s["confusion"].items()))
-    print(f"meter on dance songs: tracker's at the decision (4/4 when none) {s['meter_tracker']}/{n}; "
-          f"recogniser's (waltz = 3/4) {s['meter_rec']}/{n}")
-
-
-def gtzan_meter(model: StyleModel, config: FeatureConfig) -> tuple[int, int, int]:
-    """(tracker's meter right, recogniser's meter right, clips) at the decision, on GTZAN (never trained on here)."""
-    right_tr = right_rec = total = 0
-    for _, meter, frames in gtzan_clips(config):
-        r = listen(frames, model, config, listen_s=STYLE_DECIDE_BY_S + 1.0)
-        truth3 = meter == 3
-        right_tr += int(((r["meter"] or 4) == 3) == truth3)
-        right_rec += int((r["first"] is not None and r["first"].style == "waltz") == truth3)
-        total += 1
-    return right_tr, right_rec, total
 
 
 def build_examples(songs, config) -> dict:
@@ -344,29 +558,30 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training.train_style", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_STYLE_MODEL)
     ap.add_argument("--no-write", action="store_true", help="cross-validate only")
+    ap.add_argument("--no-cv", action="store_true", help="train the shipped model only")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     config = FeatureConfig()
+    meter = gtzan_meter_score(config)
+    if meter is None:
+        raise SystemExit("no GTZAN excerpts with bar positions (../shared/beat_dataset/gtzan_dev or $MDOT_BEAT_DATA)")
     songs = load_songs(config)
     examples = build_examples(songs, config)
     print(f"features: {', '.join(FEATURES)}; {sum(len(e) for e in examples.values())} windows of 8 s, "
           f"read at {', '.join(f'{t:g}' for t in SNAPSHOTS_S)} s")
-    print("leave-one-song-out CV (each fold: the model and its inner-CV hyperparameters saw only the other songs):")
-    rows = cross_validate(songs, examples, config, verbose=not args.quiet)
-    s = summarise(rows)
-    print_summary(s)
-    print(f"today's rule (tracker's meter and tempo, 4/4 after 8 beats): {s['rule']}/{s['n']} "
-          f"(untrained: it saw no song's style)")
+    if not args.no_cv:
+        print("leave-one-song-out CV (each fold: the model and its inner-CV choices saw only the other songs):")
+        rows = cross_validate(songs, examples, config, verbose=not args.quiet, meter=meter)
+        n = len(rows)
+        first = sum(r["first"] is not None and r["first"].style == r["style"] for r in rows)
+        final = sum(r["final"] is not None and r["final"].style == r["style"] for r in rows)
+        met = sum(r["first"] is not None and METER[r["first"].style] == METER[r["style"]] for r in rows)
+        print(f"style by {STYLE_DECIDE_BY_S:.0f} s: {first}/{n}, after the one revision {final}/{n}; meter (waltz = 3/4) "
+              f"{met}/{n} (per class and the comparison: python benchmarks/style_recognition.py)")
     styles = {x.name: x.style for x in songs}
     names = [x.name for x in songs]
-    kappa, shrink, inner = choose_hyper(examples, styles, names)
-    model = fit_lda(*_design(examples, styles, names), kappa=kappa, shrink=shrink)
-    print(f"final model: all {len(names)} songs, kappa {kappa}, shrink {shrink} (LOSO CV over them {inner:.1%}, "
-          f"in-sample for the choice)")
-    tr, rec, total = gtzan_meter(model, config)
-    if total:
-        print(f"meter on {total} GTZAN excerpts (not trained on here; the beat networks saw them): "
-              f"tracker's {tr}/{total}, recogniser's {rec}/{total}")
+    model = train_model(examples, styles, names, meter)
+    print(f"final model: {model.info}")
     if not args.no_write:
         model.save(args.out)
         print(f"wrote {args.out} ({args.out.stat().st_size} bytes)")

@@ -2,10 +2,12 @@
 
 It reads what the online tracker already computes (tempo, the meter's graded evidence) and cheap
 summaries of the feature frames of the last :data:`WINDOW_S` seconds (onset-strength periodicity at
-beat multiples, onset peakiness, timbre, chroma repetition at bar lags) as :data:`FEATURES`; a
-linear model (:class:`StyleModel`: shrinkage LDA written as a softmax, weights in
+beat multiples, onset peakiness, timbre, chroma repetition at bar lags, and the bar-periodicity
+evidence of :func:`~mdot_live.beats.meter.meter_features` at the tempo folded into the ballroom
+range, :func:`fold_tempo`) as :data:`FEATURES`; a linear model (:class:`StyleModel`, weights in
 ``mdot_live/assets/style_recogniser.npz``, trained by ``python -m training.train_style``) turns them
-into per-style probabilities.
+into per-style probabilities. The shipped model is meter first: ``P(3/4)`` (the waltz) from a
+logistic score, then the 4/4 styles' shares of the rest from a softmax.
 
 Decision (:class:`StyleRecogniser`): undecided until one style's probability reaches ``p_decide``
 (after ``min_s`` of music); at ``decide_by_s`` (8 s) it decides in any case: the most probable style
@@ -24,12 +26,23 @@ from pathlib import Path
 
 import numpy as np
 
+from mdot_live.beats.meter import METER_FEATURES, meter_features
 from mdot_live.beats.style import style_guess
 from mdot_live.core.errors import CheckpointError, ConfigError, DataError
 from mdot_live.core.paths import ASSET_DIR
 
-__all__ = ["DEFAULT_STYLE_MODEL", "FEATURES", "STYLE_DECIDE_BY_S", "StyleDecision", "StyleModel",
-           "StyleRecogniser", "UNSURE", "style_features"]
+__all__ = [
+    "DEFAULT_STYLE_MODEL",
+    "FEATURES",
+    "STYLE_DECIDE_BY_S",
+    "TEMPO_FOLD_BPM",
+    "UNSURE",
+    "StyleDecision",
+    "StyleModel",
+    "StyleRecogniser",
+    "fold_tempo",
+    "style_features",
+]
 
 DEFAULT_STYLE_MODEL = ASSET_DIR / "style_recogniser.npz"
 STYLE_DECIDE_BY_S = 8.0
@@ -39,8 +52,24 @@ WINDOW_S = 8.0
 UNSURE = "unsure"
 
 FEATURES = ("log2_tempo", "meter_evidence", "onset_ac_3v4", "onset_ac_half", "onset_ac_2",
-            "onset_peakiness", "mfcc1", "chroma_bar_3v4")
+            "onset_peakiness", "mfcc1", "chroma_bar_3v4", "log2_tempo_folded") + METER_FEATURES
 """The recogniser's inputs, in order (see :func:`style_features`)."""
+TEMPO_FOLD_BPM = (70.0, 140.0)
+"""The four styles' competition tempi (WDSF: 84-132 BPM) lie inside; a tracker tempo outside is an
+octave error (a slow waltz tracked at its eighth notes, about 170 BPM) and is halved or doubled."""
+
+
+def fold_tempo(bpm: float) -> float:
+    """``bpm`` (> 0) halved or doubled into :data:`TEMPO_FOLD_BPM` (``[lo, hi)``)."""
+    lo, hi = TEMPO_FOLD_BPM
+    bpm = float(bpm)
+    if not 0.0 < bpm < np.inf:
+        raise DataError(f"tempo must be a positive number of BPM, got {bpm}")
+    while bpm >= hi:
+        bpm /= 2.0
+    while bpm < lo:
+        bpm *= 2.0
+    return bpm
 
 
 def _ac(x: np.ndarray, lag: float) -> float:
@@ -70,7 +99,8 @@ def style_features(frames: np.ndarray, *, fps: float, feature_config, tempo_bpm:
     """The :data:`FEATURES` of a window of feature frames, given the tracker's tempo and meter evidence.
 
     ``frames`` are the last (up to :data:`WINDOW_S` s of) frames of
-    :class:`~mdot_live.audio.features.StreamingFeatures`; a missing tempo reads as 120 BPM.
+    :class:`~mdot_live.audio.features.StreamingFeatures`; a missing tempo reads as 120 BPM. The
+    meter features are read at the folded tempo's beat period (:func:`fold_tempo`).
     """
     c = feature_config
     bpm = float(tempo_bpm) if tempo_bpm else 120.0
@@ -80,6 +110,8 @@ def style_features(frames: np.ndarray, *, fps: float, feature_config, tempo_bpm:
     chroma = np.asarray(frames[:, 2 * c.n_mfcc: 2 * c.n_mfcc + c.n_chroma], dtype=np.float64)
     chroma = chroma - chroma.mean(axis=0)
     ac1 = _ac(o, T)
+    folded = fold_tempo(bpm)
+    meter = meter_features(frames, period_frames=60.0 * fps / folded, feature_config=c)
     return np.array([
         np.log2(bpm / 120.0),
         float(meter_evidence),
@@ -89,12 +121,19 @@ def style_features(frames: np.ndarray, *, fps: float, feature_config, tempo_bpm:
         float(onset.std() / (onset.mean() + 1e-6)),
         float(np.mean(frames[:, 1])) / 10.0,
         _chroma_sim(chroma, 3 * T) - _chroma_sim(chroma, 4 * T),
+        np.log2(folded / 120.0),
+        *meter,
     ], dtype=np.float64)
 
 
 @dataclass(frozen=True)
 class StyleModel:
-    """Standardisation and linear softmax weights: ``p = softmax(coef @ ((x - mean) / scale) + intercept)``."""
+    """Standardisation and linear weights over ``z = (x - mean) / scale``.
+
+    Without ``meter_coef``: ``p = softmax(coef @ z + intercept)``. Meter first (``meter_coef``
+    given): ``p[meter_style] = sigmoid(meter_coef @ z + meter_intercept)`` (the 3/4 style), and the
+    other styles share the rest by ``softmax(coef @ z + intercept)`` over their rows.
+    """
 
     styles: tuple[str, ...]
     mean: np.ndarray
@@ -102,10 +141,18 @@ class StyleModel:
     coef: np.ndarray
     intercept: np.ndarray
     info: str = ""
+    meter_coef: np.ndarray | None = None
+    meter_intercept: float = 0.0
+    meter_style: str = "waltz"
 
     def __post_init__(self) -> None:
         k, f = len(self.styles), len(FEATURES)
         shapes = {"mean": (f,), "scale": (f,), "coef": (k, f), "intercept": (k,)}
+        if self.meter_coef is not None:
+            shapes["meter_coef"] = (f,)
+            if self.meter_style not in self.styles or not np.isfinite(self.meter_intercept):
+                raise DataError(f"style model meter stage needs a finite intercept and meter_style among "
+                                f"the styles, got {self.meter_style!r}")
         for name, shape in shapes.items():
             arr = np.asarray(getattr(self, name))
             if arr.shape != shape or not np.all(np.isfinite(arr)):
@@ -113,15 +160,31 @@ class StyleModel:
         if np.any(np.asarray(self.scale) <= 0):
             raise DataError("style model scale must be positive")
 
+    @property
+    def meter_first(self) -> bool:
+        return self.meter_coef is not None
+
     def probabilities(self, x: np.ndarray) -> np.ndarray:
         z = (np.asarray(x, dtype=np.float64) - self.mean) / self.scale
         s = self.coef @ z + self.intercept
-        e = np.exp(s - s.max())
-        return e / e.sum()
+        if not self.meter_first:
+            e = np.exp(s - s.max())
+            return e / e.sum()
+        i3 = self.styles.index(self.meter_style)
+        p3 = 1.0 / (1.0 + np.exp(-float(np.clip(self.meter_coef @ z + self.meter_intercept, -50, 50))))
+        rest = np.arange(len(s)) != i3
+        e = np.exp(s[rest] - s[rest].max())
+        p = np.empty(len(s))
+        p[rest] = (1.0 - p3) * e / e.sum()
+        p[i3] = p3
+        return p
 
     def save(self, path: str | Path) -> None:
+        extra = {} if not self.meter_first else {
+            "meter_coef": self.meter_coef, "meter_intercept": np.array(self.meter_intercept),
+            "meter_style": np.array(self.meter_style)}
         np.savez(path, styles=np.array(self.styles), features=np.array(FEATURES), mean=self.mean,
-                 scale=self.scale, coef=self.coef, intercept=self.intercept, info=np.array(self.info))
+                 scale=self.scale, coef=self.coef, intercept=self.intercept, info=np.array(self.info), **extra)
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "StyleModel":
@@ -142,10 +205,13 @@ class StyleModel:
             raise CheckpointError(f"{path}: style recogniser trained on other features "
                                   f"({', '.join(map(str, data['features']))}); retrain it")
         try:
+            meter = {} if "meter_coef" not in data else {
+                "meter_coef": data["meter_coef"].astype(np.float64),
+                "meter_intercept": float(data["meter_intercept"]), "meter_style": str(data["meter_style"])}
             return cls(styles=tuple(str(s) for s in data["styles"]), mean=data["mean"].astype(np.float64),
                        scale=data["scale"].astype(np.float64), coef=data["coef"].astype(np.float64),
-                       intercept=data["intercept"].astype(np.float64), info=str(data.get("info", "")))
-        except (ValueError, TypeError) as exc:
+                       intercept=data["intercept"].astype(np.float64), info=str(data.get("info", "")), **meter)
+        except (ValueError, TypeError, KeyError) as exc:
             raise CheckpointError(f"{path}: style recogniser weights are malformed ({exc})") from None
 
 
