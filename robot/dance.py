@@ -22,7 +22,9 @@ Per control tick (:meth:`DanceController.step`):
    PD gains ``ankle_gains``/``hip_gains``; the swing foot's ankle takes the whole tilt out so
    the foot meets the real floor flat; in double support the feet's plane tilts by a share
    ``floor_gain`` of the error, so the foot that rose reaches down to the floor and the robot
-   is pushed back onto both feet. Past ``guard_tilt_rad`` of tilt error the controller
+   is pushed back onto both feet. No step begins while the tilt error is past
+   ``hold_tilt_rad`` (a robot already rocking onto one foot's edge does not lift the other foot;
+   the plan then keeps the weight between the feet). Past ``guard_tilt_rad`` of tilt error the controller
    stops stepping: a swinging foot comes down, planned steps are dropped, and no step starts
    for ``guard_calm_s``. Nor does a step start on motion no dancer makes (a foot or the root
    faster than ``max_human_speed_m_s``); the legs and torso hold the stance through it. The legs' shape and the torso follow the human within
@@ -78,6 +80,7 @@ class DanceSettings:
     hip_gains: tuple[float, float] = (0.3, 0.02)
     max_human_speed_m_s: float = 5.0
     floor_gain: float = 0.5
+    hold_tilt_rad: float = math.radians(3.0)
     guard_tilt_rad: float = math.radians(7.0)
     guard_land_s: float = 0.1
     guard_calm_s: float = 1.0
@@ -424,13 +427,18 @@ class DanceController:
             T[2, 3] += g * (rel[0] * math.tan(pitch) - rel[1] * math.tan(roll))
 
     def _guard(self, imu) -> None:
-        """Stop stepping while the torso is off its plan: past ``guard_tilt_rad`` of tilt error,
-        a swinging foot comes down where it is within ``guard_land_s``, steps not yet begun are
-        dropped, and no new step starts for ``guard_calm_s``."""
+        """Stop stepping while the torso is off its plan: past ``hold_tilt_rad`` of tilt error
+        the steps not yet begun are dropped; past ``guard_tilt_rad`` a swinging foot also comes
+        down where it is within ``guard_land_s``, and no new step starts for ``guard_calm_s``."""
         roll, pitch = self._tilt_error(imu)
-        if math.hypot(roll, pitch) < self.s.guard_tilt_rad:
-            return
+        tilt = math.hypot(roll, pitch)
         k = self.k
+        if tilt >= self.s.hold_tilt_rad:
+            waiting = [st for st in self.steps if st.lift_k >= k]
+            self.status.skipped += len(waiting)
+            self.steps = [st for st in self.steps if st.lift_k < k]
+        if tilt < self.s.guard_tilt_rad:
+            return
         soon = k + max(1, int(round(self.s.guard_land_s * self.rate_hz)))
         kept = []
         for st in self.steps:

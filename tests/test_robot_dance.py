@@ -195,3 +195,24 @@ def test_a_new_landing_place_keeps_the_swing_foot_where_it_is():
     path = np.array([dc._swing_pose(st, k) for k in range(17, 26)])
     assert np.allclose(path[-1], [0.02, 0.01, 0.0])                # lands at the new place
     assert np.abs(np.diff(path, axis=0)).max() < 0.004              # and gets there smoothly
+
+
+@pytest.mark.parametrize("tilt_deg, kept", [(2.0, True), (4.0, False)])
+def test_no_step_begins_while_the_torso_is_tilted(tilt_deg, kept):
+    # A robot rocking onto one foot's edge must not lift the other foot: past hold_tilt_rad
+    # (3 degrees) of tilt error the steps not yet begun are dropped; a swing under way goes on.
+    from robot.dance import DanceController, RobotStep
+    from robot.imu import ImuReading
+    from robot.profile import load_profile
+
+    dc = DanceController(load_profile("op3"), 50.0, 0.5, has_imu=True)
+    dc.k = 20
+    waiting = RobotStep(0, 30, 45, np.zeros(3), np.zeros(3))
+    swinging = RobotStep(1, 15, 35, np.zeros(3), np.zeros(3))
+    dc.steps = [waiting, swinging]
+    planned_roll = math.atan2(*dc.wb.frame("torso")[2, 1:3])
+    imu = ImuReading(gyro_rad_s=np.zeros(3), accel_m_s2=np.array([0.0, 0.0, 9.81]),
+                     rpy_rad=np.array([planned_roll + math.radians(tilt_deg), 0.0, 0.0]), time_s=0.4)
+    dc._guard(imu)
+    assert (waiting in dc.steps) is kept
+    assert swinging in dc.steps and swinging.land_k == 35        # under the 7-degree guard: untouched
