@@ -45,7 +45,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import sys
 import time
@@ -214,8 +213,8 @@ def style_beat_intervals(items: dict[str, dict]) -> dict[str, float]:
 
 
 def fold_of(clips: list[Path]) -> dict[str, int]:
-    """The fold of each excerpt, as training/train_beat_net.py splits them."""
-    from training.train_beat_net import gtzan_clips
+    """The fold of each excerpt, as the beat networks' training splits them (training.folds.gtzan_clips)."""
+    from training.folds import gtzan_clips
 
     return {name: fold for name, _, _, fold in gtzan_clips(clips[0].parent)}
 

@@ -76,7 +76,8 @@ def gtzan(args) -> None:
     from mdot_live.beats.offline import offline_beats
     from mdot_live.core.paths import shared_beat_dataset
     from mdot_live.live.performance import PerformanceConfig
-    from training.train_beat_net import FOLD_NET_DIR, fold_net_name, gtzan_clips
+    from training.folds import gtzan_clips
+    from training.train_beat_net import FOLD_NET_DIR, fold_net_name
 
     torch.set_num_threads(1)
     root = shared_beat_dataset()

@@ -12,11 +12,18 @@ from training.folds import (
     audio_song_id,
     check_folds,
     file_sha1,
-    gtzan_items,
+    gtzan_clips,
     song_folds,
     style_label,
     tang_items,
 )
+
+
+def _clip(folder: Path, name: str, music: bytes) -> Path:
+    """A GTZAN excerpt as gtzan_dev lays it out: ``name.flac`` (``music`` for the audio) beside ``name.beats``."""
+    (folder / f"{name}.beats").write_text("0.5\t1\n1.0\t2\n")
+    (folder / f"{name}.flac").write_bytes(music)
+    return folder / f"{name}.flac"
 
 
 def _song(folder: Path, music: bytes) -> str:
@@ -50,9 +57,9 @@ def test_gtzan_clips_and_own_song_of(tmp_path):
     clips = tmp_path / "gtzan"
     clips.mkdir()
     for i in range(6):
-        (clips / f"blues.{i:05d}.flac").write_bytes(f"clip {i}".encode())
-    (clips / "blues.00099.flac").write_bytes(b"clip 0")      # a copy of clip 0 under another name
-    items = gtzan_items(clips)
+        _clip(clips, f"blues.{i:05d}", f"clip {i}".encode())
+    _clip(clips, "blues.00099", b"clip 0")                   # a copy of clip 0 under another name
+    items = [str(audio) for _, audio, _, _ in gtzan_clips(clips)]
     assert len(items) == 7
     folds = song_folds(items, n_folds=3, seed=0)
     zero = next(f for f in folds if str(clips / "blues.00000.flac") in f)
@@ -129,15 +136,28 @@ def test_hash_cache_notices_a_changed_file(tmp_path):
 
 
 def test_the_beat_networks_folds_refuse_a_clip_in_two_folds(tmp_path):
-    """train_beat_net's GTZAN folds go through check_folds: the same excerpt under two names in two
-    folds stops the training before it starts."""
-    from training.train_beat_net import gtzan_clips
-
+    """The beat networks' GTZAN folds (gtzan_clips, which train_beat_net and the benchmarks use) go
+    through check_folds: the same excerpt under two names in two folds stops the training before it
+    starts."""
     clips = tmp_path / "gtzan"
     clips.mkdir()
     for i in range(4):
-        (clips / f"blues.{i:05d}.flac").write_bytes(f"clip {i}".encode())
-    assert [fold for *_, fold in gtzan_clips(clips)] == [0, 1, 0, 1]
-    (clips / "blues.00004.flac").write_bytes(b"clip 1")   # clip 1 again, dealt to fold 0
+        _clip(clips, f"blues.{i:05d}", f"clip {i}".encode())
+    _clip(clips, "rock.00007", b"a rock clip")
+    got = gtzan_clips(clips)
+    assert [(name, fold) for name, *_, fold in got] == [("blues.00000", 0), ("blues.00001", 1), ("blues.00002", 0),
+                                                        ("blues.00003", 1), ("rock.00007", 0)]  # per genre, sorted
+    assert all(audio.suffix == ".flac" and beats == audio.with_suffix(".beats") for _, audio, beats, _ in got)
+    _clip(clips, "blues.00004", b"clip 1")                   # clip 1 again, dealt to fold 0
     with pytest.raises(DataError, match="folds 0 and 1|folds 1 and 0"):
         gtzan_clips(clips)
+
+
+def test_gtzan_clips_refuse_a_missing_folder_no_clips_and_a_clip_without_beats(tmp_path):
+    with pytest.raises(DataError, match="clip folder not found"):
+        gtzan_clips(tmp_path / "missing")
+    with pytest.raises(DataError, match="no .flac clips"):
+        gtzan_clips(tmp_path)
+    (tmp_path / "jazz.00001.flac").write_bytes(b"music")
+    with pytest.raises(DataError, match=r"jazz\.00001\.flac: no beat annotation beside it \(jazz\.00001\.beats\)"):
+        gtzan_clips(tmp_path)

@@ -4,7 +4,8 @@ A *song* is the music an item is danced or annotated to. Two Tang et al. folders
 recording, or a GTZAN clip copied under a second name, are one song, so by default an item's song is
 the SHA-1 of its audio file's bytes (:func:`audio_song_id`). An item is a path: a ``DANCE_<S>_<n>``
 folder (its ``audio.mp3``) or an audio file (a GTZAN ``.flac``). A caller with other items, or
-another notion of song, passes its own ``song_of``.
+another notion of song, passes its own ``song_of``. :func:`gtzan_clips` lists the annotated GTZAN
+excerpts, each with its beats file and its fold of the beat networks' cross-validation.
 
 :func:`song_folds` deals whole songs into folds, deterministically for a seed, with balanced sizes and,
 given ``label_of`` (a style, a genre), the same label mix in every fold. :func:`check_folds` refuses a
@@ -29,7 +30,8 @@ __all__ = [
     "audio_song_id",
     "check_folds",
     "file_sha1",
-    "gtzan_items",
+    "GTZAN_FOLDS",
+    "gtzan_clips",
     "song_folds",
     "style_label",
     "tang_items",
@@ -86,15 +88,36 @@ def tang_items(root: str | os.PathLike[str]) -> list[str]:
     return [str(p) for p in list_sequences(root) if (p / "audio.mp3").is_file()]
 
 
-def gtzan_items(root: str | os.PathLike[str]) -> list[str]:
-    """The GTZAN clips (``*.flac``) under ``root``, sorted; ``DataError`` when there are none."""
+GTZAN_FOLDS = 2
+"""Folds of the GTZAN excerpts in the beat networks' cross-validation (two excerpts per genre each)."""
+
+
+def gtzan_clips(root: str | os.PathLike[str], n_folds: int = GTZAN_FOLDS) -> list[tuple[str, Path, Path, int]]:
+    """``(name, audio, beats file, fold)`` of every GTZAN excerpt under ``root``, sorted by name.
+
+    The layout of ``../shared/beat_dataset/gtzan_dev``: ``<genre>.<nnnnn>.flac`` beside its beat
+    annotation ``<genre>.<nnnnn>.beats`` (``time_s<TAB>beat_in_bar`` a line); ``name`` is the stem.
+    The folds alternate within a genre in that order (the beat networks' folds: the benchmarks score
+    each excerpt with the networks of the fold that never saw it); :func:`check_folds` refuses them
+    when the same audio sits in two folds under two names. ``DataError`` when the folder is missing,
+    holds no ``.flac``, or an excerpt has no ``.beats``.
+    """
     root = Path(root)
     if not root.is_dir():
         raise DataError(f"{root}: clip folder not found")
-    found = sorted(str(p) for p in root.glob("*.flac"))
-    if not found:
+    files = sorted(root.glob("*.flac"))
+    if not files:
         raise DataError(f"{root}: no .flac clips in the folder")
-    return found
+    out, per_genre = [], Counter()
+    for f in files:
+        beats = f.with_suffix(".beats")
+        if not beats.is_file():
+            raise DataError(f"{f}: no beat annotation beside it ({beats.name})")
+        genre = f.name.split(".")[0]
+        out.append((f.stem, f, beats, per_genre[genre] % n_folds))
+        per_genre[genre] += 1
+    check_folds([[a for _, a, _, k in out if k == fold] for fold in range(n_folds)])  # a clip in two folds: refused
+    return out
 
 
 def _majority(labels: list[str]) -> str:

@@ -47,23 +47,9 @@ from mdot_live.beats.offline import offline_beats
 from mdot_live.core.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
 from mdot_live.audio.synth import beat_grid, click_track, synth_music  # noqa: E402
 from training.data.dataset import danced_span_s  # noqa: E402
-from training.folds import check_folds  # noqa: E402
+from training.folds import GTZAN_FOLDS, check_folds, gtzan_clips  # noqa: E402
 
-N_FOLDS = 2
-
-
-def gtzan_clips(root: Path) -> list[tuple[str, Path, Path, int]]:
-    """(name, audio, beats file, fold) of every annotated excerpt; folds alternate within a genre."""
-    out = []
-    files = sorted(root.glob("*.flac"))
-    per_genre: dict[str, int] = {}
-    for f in files:
-        genre = f.name.split(".")[0]
-        i = per_genre.get(genre, 0)
-        per_genre[genre] = i + 1
-        out.append((f.stem, f, f.with_suffix(".beats"), i % N_FOLDS))
-    check_folds([[a for _, a, _, k in out if k == fold] for fold in range(N_FOLDS)])  # a clip in two folds: refused
-    return out
+N_FOLDS = GTZAN_FOLDS
 
 
 def dance_songs(root: Path) -> list[tuple[str, Path, bool]]:

@@ -62,7 +62,7 @@ from mdot_live.beats.style_recogniser import (
 )
 from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset, shared_dance_dataset
-from training.folds import check_folds
+from training.folds import check_folds, gtzan_clips
 
 STYLES = ("waltz", "tango", "cha-cha", "rumba")
 METER = {"waltz": 3, "tango": 4, "cha-cha": 4, "rumba": 4}
@@ -171,8 +171,8 @@ def gtzan_meter_set(config: FeatureConfig) -> list[tuple[str, str, bool, np.ndar
     if root is None or not (root / "gtzan_dev").is_dir():
         return []
     out = []
-    for i, audio in enumerate(sorted((root / "gtzan_dev").glob("*.flac"))):
-        beats = np.loadtxt(audio.with_suffix(".beats"), ndmin=2)
+    for i, (_, audio, beats_file, _) in enumerate(gtzan_clips(root / "gtzan_dev")):
+        beats = np.loadtxt(beats_file, ndmin=2)
         meter = int(beats[:, 1].max())
         out.append((audio.stem, "orig", meter == 3, cached_frames(audio, 0.0, None, config)))
         if meter != 4:
