@@ -17,24 +17,28 @@ to the velocity limit for one tick at the control rate (both counted in ``counte
 and ``counters.clamped_velocity``), and the angles actually sent are returned. A servo hardware error
 (overload, overheating, voltage, ...) or a lost bus triggers :meth:`safe_stop`: stop streaming,
 hold the present position, then torque off, and raise :class:`~mdot_live.core.errors.BusError`
-naming the servo. :meth:`close` eases to the rest pose at a safe speed before torque off.
+naming the servo. :meth:`close` eases to the rest pose at a safe speed before torque off. A
+``stop`` callable ends an ease within a tick (:meth:`ease_to`, :meth:`start`, :meth:`close`).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import dynamixel_sdk as sdk
 import numpy as np
 
 from mdot_live.core.errors import BusError
+from mdot_live.core.shutdown import StopRequested
 from robot.imu import ImuReading, decode_imu_block
 from robot.profile import RobotProfile
 from robot.tables import (
     HW_FAULT_BITS, OPENCR_IMU_BLOCK, P1_HARDWARE_BITS, XM_ACCEL_UNIT_DPS2, XM_VELOCITY_UNIT_DPS, AX_SPEED_UNIT_DPS,
     Reg,
 )
+from robot.tables import BITS_PER_BYTE, bus_time_s, imu_read_bytes, sync_write_bytes  # noqa: F401 (bus time, kept here)
 
 try:  # pyserial lets termios.error (not an OSError) escape when the device vanishes mid-exchange
     from termios import error as _TermiosError
@@ -46,34 +50,7 @@ COMM_OK = sdk.COMM_SUCCESS
 # What a serial exchange can raise when the port fails: SerialException (an OSError), termios.error
 # from tcflush on an unplugged USB adapter or a closed pseudo-terminal, and the SDK's own slips.
 TRANSPORT_ERRORS = (OSError, _TermiosError, ValueError, IndexError, TypeError)
-BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
 POWER_ON_SETTLE_S = 0.5  # after the OP3's sub-controller switches the servos' power on
-
-
-def imu_read_bytes(length: int = OPENCR_IMU_BLOCK[1]) -> tuple[int, int]:
-    """``(instruction, status)`` bytes of one Protocol 2.0 READ of ``length`` bytes.
-
-    Instruction: header 4, ID, length 2, instruction, address 2, data length 2, CRC 2 = 14.
-    Status: header 4, ID, length 2, instruction 0x55, error, data, CRC 2 = 11 + ``length`` (no
-    stuffing needed unless the data holds ``FF FF FD``).
-    """
-    return 14, 11 + length
-
-
-def sync_write_bytes(n_servos: int, data_bytes: int = 4, protocol: float = 2.0) -> int:
-    """Length of one SYNC_WRITE instruction packet (no stuffing needed for positions < 2^16).
-
-    Protocol 2.0: header 4, ID 1, length 2, instruction 1, address 2, data length 2, CRC 2,
-    then ``ID + data`` per servo. Protocol 1.0: header 2, ID, length, instruction, address,
-    data length, checksum, then ``ID + data`` per servo.
-    """
-    fixed = 14 if protocol == 2.0 else 8
-    return fixed + n_servos * (1 + data_bytes)
-
-
-def bus_time_s(n_bytes: int, baud_rate: int) -> float:
-    """Seconds that ``n_bytes`` occupy a UART bus at ``baud_rate`` (10 bits a byte)."""
-    return n_bytes * BITS_PER_BYTE / baud_rate
 
 
 @dataclass
@@ -124,7 +101,7 @@ class DynamixelDriver:
     lost_after : int
         Consecutive failed state reads after which the bus is considered lost.
     sleep : callable
-        ``sleep(seconds)`` used while easing and holding (a simulator passes its own stepper).
+        ``sleep(seconds)``, the pacing of easing and holding (a simulator's stepper, a test's fake).
     clock : callable
         ``clock()`` in seconds, the time stamp of IMU readings.
     control_rate_hz : float, optional
@@ -355,18 +332,31 @@ class DynamixelDriver:
         (so jitter in the tick timing never leaves the servo behind), at most its no-load speed."""
         return min(s.model.max_speed_dps, 1.15 * s.velocity_limit_dps)
 
-    def start(self, *, ease_to: np.ndarray | None = None) -> None:
-        """Read where the servos are, torque on, and (optionally) ease to ``ease_to``."""
+    def start(self, *, ease_to: np.ndarray | None = None, stop: Callable[[], bool] | None = None) -> None:
+        """Read where the servos are, torque on, and (optionally) ease to ``ease_to``.
+
+        ``stop()`` true (asked before torque on and every tick of the ease) aborts the start: the
+        servos stop at their last goal, hold it ``hold_s``, torque off (limp, as before the start),
+        then :class:`~mdot_live.core.shutdown.StopRequested`. No ease on to rest: a stop is obeyed.
+        """
         if not self.read_state(strict=True):
             raise BusError(f"cannot read the servos' positions on {self._where()}")
         self.read_imu()
         self.last_goal_rad = self.state.position_rad.copy()
+        if stop is not None and stop():
+            raise StopRequested(f"stopped before torque on, on {self._where()}")
         self._send(self.last_goal_rad)   # hold where they are before torque comes on
         self.set_torque(True)
         self.streaming = True
         self.stopped_reason = None
-        if ease_to is not None:
-            self.ease_to(ease_to)
+        if ease_to is not None and not self.ease_to(ease_to, stop=stop):
+            self.streaming, self.stopped_reason = False, "stopped while easing to the start pose"
+            try:
+                self.sleep(self.hold_s)   # the last goal is a tick's step ahead: they settle on it
+            finally:
+                self._torque_off_best_effort()
+            raise StopRequested(f"stopped while easing to the start pose on {self._where()}: held "
+                                f"{self.hold_s:g} s where it stood, torque off")
 
     # -- streaming -------------------------------------------------------------------------------
     @property
@@ -546,27 +536,37 @@ class DynamixelDriver:
         self._call(self.packet.write1ByteTxOnly, self.port, sdk.BROADCAST_ID, r.address, 0)
         self.set_torque(False, strict=False)
 
-    def ease_to(self, target_rad: np.ndarray, *, speed_dps: float | None = None) -> None:
-        """Move from the last goal to ``target_rad`` at ``speed_dps`` (paced with ``sleep``)."""
+    def ease_to(self, target_rad: np.ndarray, *, speed_dps: float | None = None,
+                stop: Callable[[], bool] | None = None) -> bool:
+        """Move from the last goal to ``target_rad`` at ``speed_dps``, a write and a ``sleep(dt_s)``
+        a tick; True once there. False as soon as ``stop()`` (asked every tick) is true: no more
+        goals, the servos hold the last one (a tick's step away), torque on; the caller goes on."""
         speed = np.radians(speed_dps or self.ease_speed_dps)
         target = np.clip(np.asarray(target_rad, float), self.profile.lower_rad, self.profile.upper_rad)
         start = self.last_goal_rad if self.last_goal_rad is not None else target
         n = int(np.ceil(np.max(np.abs(target - start)) / (speed * self.dt_s))) if len(start) else 0
         for k in range(1, n + 1):
+            if stop is not None and stop():
+                return False
             self.write_goals(start + (target - start) * (k / n))
             self.sleep(self.dt_s)
+        return True
 
-    def close(self, *, ease: bool = True, torque_off: bool = True) -> None:
+    def close(self, *, ease: bool = True, torque_off: bool = True, stop: Callable[[], bool] | None = None) -> None:
         """Ease to the rest pose (when streaming), torque off, close the port. Safe to repeat.
 
         ``torque_off=False`` leaves the servos holding their last goal (``mdot robot pose``).
+        ``stop()`` true during the ease (a stop after the close began, :func:`mdot_live.core.shutdown.since`)
+        ends it where it is: the last goal held ``hold_s``, then torque off even with ``torque_off=False``.
         """
         if not self.is_open:
             return
         try:
             if ease and self.streaming:
                 try:
-                    self.ease_to(self.profile.rest_pose_rad())
+                    if not self.ease_to(self.profile.rest_pose_rad(), stop=stop):
+                        self.streaming, self.stopped_reason, torque_off = False, "stopped while easing to rest", True
+                        self.sleep(self.hold_s)   # torque off below, whatever the sleep raises
                 except BusError:
                     pass  # safe_stop already turned torque off
         finally:

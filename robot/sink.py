@@ -7,6 +7,11 @@ sink asks the live control loop for a look-ahead (``look_ahead_s``,
 :class:`mdot_live.live.sinks.PoseSink`) and passes the coming poses to the retargeting. ``close()`` eases to
 the rest pose, then torque off. As a context manager it closes on any exit: a normal end,
 Ctrl-C, or an error; after a safe stop (hardware error, lost bus) torque is already off.
+
+Stops (:mod:`mdot_live.core.shutdown`, this process's stop event): one during the ease at
+``open()`` aborts it within a tick (servos held where they are, then torque off,
+``StopRequested``); one that comes while ``close()`` eases to rest (a second Ctrl-C, when the
+first is why it closes) ends the ease there, holds, and turns torque off.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mdot_live.core import shutdown
 from mdot_live.core.errors import ConfigError
 from mdot_live.live.sinks import LookAheadBuffer
 from robot.dynamixel import DynamixelDriver
@@ -65,7 +71,7 @@ class RobotSink:
             d.open()
             d.check_models()
             d.configure()
-            d.start(ease_to=self.profile.rest_pose_rad())
+            d.start(ease_to=self.profile.rest_pose_rad(), stop=shutdown.requested)
         except BaseException:
             d.close(ease=False)
             raise
@@ -91,9 +97,10 @@ class RobotSink:
         return self.driver.write_goals(self.retargeter.retarget(rotations, root_translation, preview, imu))
 
     def close(self) -> None:
-        """Ease to the rest pose, torque off, close the port (safe to call twice)."""
+        """Ease to the rest pose, torque off, close the port (safe to call twice); a stop that comes
+        while it eases lets the servos go where they are (held ``hold_s``, torque off)."""
         self.is_open = False
-        self.driver.close(ease=True)
+        self.driver.close(ease=True, stop=shutdown.since())
 
     def __enter__(self) -> "RobotSink":
         return self.open()

@@ -342,3 +342,34 @@ def model(name: str) -> ModelTable:
         return MODELS[name]
     except KeyError:
         raise KeyError(f"unknown servo model {name!r}; known: {', '.join(MODELS)}") from None
+
+
+# --- bus time: packet lengths on the wire (robot.dynamixel re-exports these)
+
+BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
+
+
+def imu_read_bytes(length: int = OPENCR_IMU_BLOCK[1]) -> tuple[int, int]:
+    """``(instruction, status)`` bytes of one Protocol 2.0 READ of ``length`` bytes.
+
+    Instruction: header 4, ID, length 2, instruction, address 2, data length 2, CRC 2 = 14.
+    Status: header 4, ID, length 2, instruction 0x55, error, data, CRC 2 = 11 + ``length`` (no
+    stuffing needed unless the data holds ``FF FF FD``).
+    """
+    return 14, 11 + length
+
+
+def sync_write_bytes(n_servos: int, data_bytes: int = 4, protocol: float = 2.0) -> int:
+    """Length of one SYNC_WRITE instruction packet (no stuffing needed for positions < 2^16).
+
+    Protocol 2.0: header 4, ID 1, length 2, instruction 1, address 2, data length 2, CRC 2,
+    then ``ID + data`` per servo. Protocol 1.0: header 2, ID, length, instruction, address,
+    data length, checksum, then ``ID + data`` per servo.
+    """
+    fixed = 14 if protocol == 2.0 else 8
+    return fixed + n_servos * (1 + data_bytes)
+
+
+def bus_time_s(n_bytes: int, baud_rate: int) -> float:
+    """Seconds that ``n_bytes`` occupy a UART bus at ``baud_rate`` (10 bits a byte)."""
+    return n_bytes * BITS_PER_BYTE / baud_rate

@@ -266,3 +266,244 @@ def test_sync_write_fits_the_bus_at_100_hz():
     for baud in (1_000_000, 2_000_000, 3_000_000, 4_000_000):
         assert bus_time_s(written[0], baud) < 0.25 * 0.01              # < a quarter of a 10 ms tick
     assert bus_time_s(written[0], 57_600) > 0.01                        # the 57600 default does not fit
+
+
+# --- stops during the eases (open and close) -----------------------------------------------------
+
+class Ticks:
+    """A fake sleep: advances the kinematic servos, counts the ease's ticks (``sleep(dt_s)``) and
+    keeps every other wait (the hold) apart; ``at`` = (tick, action) runs the action after that tick."""
+
+    def __init__(self, bus, dt_s, at=None):
+        self.bus, self.dt_s, self.at = bus, dt_s, at
+        self.t, self.ticks, self.others = 0.0, 0, []
+
+    def __call__(self, dt):
+        self.t += dt
+        self.bus.advance(self.t)
+        if dt == self.dt_s:
+            self.ticks += 1
+            if self.at is not None and self.ticks == self.at[0]:
+                self.at[1]()
+        else:
+            self.others.append(dt)
+
+
+def _eased_rig(at=None):
+    """The OP3 on the virtual bus, all servos at zero (30 deg from rest: 34 ease ticks at 45 deg/s)."""
+    profile = load_profile("op3")
+    bus = VirtualBus.from_profile(profile)
+    drv = DynamixelDriver(profile, port_handler=VirtualPortHandler(bus))
+    drv.sleep = clock = Ticks(bus, drv.dt_s, at)
+    return profile, bus, drv, clock
+
+
+def _goals(profile, bus):
+    return profile.to_rad([bus.servo(i).get(Reg.GOAL_POSITION) for i in profile.ids])
+
+
+def test_a_stop_during_the_ease_at_open_holds_where_it_is_then_lets_go():
+    """start(ease_to=rest, stop=...): the stop is obeyed at the next tick (no further goal), the
+    servos hold their last goal hold_s, torque goes off and StopRequested says so."""
+    from mdot_live.core.shutdown import StopRequested
+
+    profile, bus, drv, clock = _eased_rig()
+    drv.open()
+    drv.configure()
+    with pytest.raises(StopRequested, match=r"easing to the start pose .*held 0\.3 s where it stood, torque off"):
+        drv.start(ease_to=profile.rest_pose_rad(), stop=lambda: clock.ticks >= 5)
+    assert clock.ticks == 5 and clock.others == [drv.hold_s]        # 5 ticks, then the hold: no waiting for rest
+    assert drv.counters.sync_writes == 1 + 5                         # the hold-where-you-are write, 5 ease steps
+    step = np.radians(drv.ease_speed_dps) * drv.dt_s
+    np.testing.assert_allclose(np.abs(drv.last_goal_rad).max(), 5 * step, rtol=0.05)  # part-way, not at rest
+    np.testing.assert_allclose(_goals(profile, bus), drv.last_goal_rad, atol=2 * np.pi / 4096)
+    assert not any(s.torque_on for s in bus.servos) and not drv.streaming
+    assert "start pose" in drv.stopped_reason
+    with pytest.raises(BusError, match="not streaming"):
+        drv.write_goals(drv.last_goal_rad)
+    drv.close()                                                      # nothing left to ease; safe
+    assert clock.ticks == 5
+
+
+def test_a_stop_already_in_at_open_turns_no_torque_on():
+    from mdot_live.core.shutdown import StopRequested
+
+    profile, bus, drv, clock = _eased_rig()
+    drv.open()
+    with pytest.raises(StopRequested, match="before torque on"):
+        drv.start(ease_to=profile.rest_pose_rad(), stop=lambda: True)
+    assert drv.counters.sync_writes == 0 and not any(s.torque_on for s in bus.servos) and clock.ticks == 0
+
+
+def test_without_a_stop_the_eases_run_to_the_end():
+    profile, bus, drv, clock = _eased_rig()
+    drv.open()
+    drv.start(ease_to=profile.rest_pose_rad(), stop=lambda: False)
+    np.testing.assert_allclose(drv.last_goal_rad, profile.rest_pose_rad(), atol=1e-12)
+    assert clock.ticks == 34 and drv.streaming and all(s.torque_on for s in bus.servos)
+    assert drv.ease_to(np.zeros(profile.num_servos), stop=lambda: False) is True
+    assert clock.ticks == 68
+
+
+@pytest.mark.parametrize("torque_off", [True, False])
+def test_a_stop_during_the_ease_at_close_ends_it_where_it_is_and_torque_goes_off(torque_off):
+    """close(stop=...): a stop while easing to rest ends the ease at once; the last goal held
+    hold_s, then torque off (even with torque_off=False: a pose part-way is not held), port closed."""
+    profile, bus, drv, clock = _eased_rig()
+    drv.open()
+    drv.start()                                                      # at zero, 34 ticks from rest
+    drv.close(stop=lambda: clock.ticks >= 3, torque_off=torque_off)
+    assert clock.ticks == 3 and clock.others == [drv.hold_s]
+    assert np.abs(drv.last_goal_rad - profile.rest_pose_rad()).max() > np.radians(20)  # not eased to rest
+    assert not any(s.torque_on for s in bus.servos) and not drv.is_open
+    assert drv.stopped_reason == "stopped while easing to rest"
+
+
+def test_a_stop_whose_sleep_raises_during_the_hold_still_turns_torque_off():
+    """The hold's sleep may itself raise (``mdot robot pose``'s stoppable sleep): torque still goes off."""
+    from mdot_live.core.shutdown import StopRequested
+
+    profile, bus, drv, clock = _eased_rig()
+    drv.open()
+    drv.start()
+
+    def sleep(dt):
+        if dt != drv.dt_s:
+            raise StopRequested("SIGINT")
+        clock(dt)
+
+    drv.sleep = sleep
+    with pytest.raises(StopRequested):
+        drv.close(stop=lambda: clock.ticks >= 2)
+    assert not any(s.torque_on for s in bus.servos) and not drv.is_open
+
+
+def test_the_robot_sink_heeds_this_process_stops_at_open_and_a_second_stop_at_close():
+    """RobotSink: a stop request (mdot_live.core.shutdown) during the ease at open gives the open up
+    (held, torque off); at close the stop that ended the show does not cut the ease to rest short,
+    a second one does."""
+    from mdot_live.core import shutdown
+    from robot.sink import RobotSink
+
+    with shutdown.routed():
+        profile, bus, drv, clock = _eased_rig(at=(4, shutdown.request))
+        sink = RobotSink(profile, driver=drv)
+        with pytest.raises(shutdown.StopRequested, match="start pose"):
+            sink.open()
+        assert clock.ticks == 4 and not any(s.torque_on for s in bus.servos) and not drv.is_open
+
+    for second in (False, True):
+        with shutdown.routed():
+            profile, bus, drv, clock = _eased_rig()
+            sink = RobotSink(profile, driver=drv).open()
+            drv.ease_to(np.zeros(profile.num_servos))                # the dance left it at zero
+            shutdown.request()                                       # the stop that ends the show
+            ticks = clock.ticks
+            clock.at = (ticks + 6, shutdown.request) if second else None
+            sink.close()
+            at_rest = np.allclose(drv.last_goal_rad, profile.rest_pose_rad(), atol=1e-12)
+            assert clock.ticks - ticks == (6 if second else 34) and at_rest == (not second)
+            assert not any(s.torque_on for s in bus.servos)
+
+
+def test_since_is_true_for_the_next_stop_only():
+    from mdot_live.core import shutdown
+
+    with shutdown.routed():
+        shutdown.request()
+        later = shutdown.since()
+        assert shutdown.requests() == 1 and not later()
+        shutdown.request()
+        assert shutdown.requests() == 2 and later()
+    assert shutdown.requests() == 0
+
+
+# --- the same through a robot in its own process (ProcessSink passes the parent's stops on) ------
+
+def _robot_in_a_process(log: str, marker: str, phase: str):
+    """Built in a ProcessSink's child: a RobotSink on a virtual bus whose ease in ``phase`` ("open"
+    or "close") touches ``marker`` at its first tick and then waits for a stop request (passed on
+    from the parent); it logs, after open and after close, the torque and the ticks eased."""
+    import json
+    from pathlib import Path
+
+    from mdot_live.core import shutdown
+    from robot.sink import RobotSink
+
+    profile, bus, drv, clock = _eased_rig()
+    now = {"phase": "open"}
+
+    def sleep(dt):
+        clock(dt)
+        if now["phase"] == phase and dt == drv.dt_s and clock.ticks == 1:
+            Path(marker).touch()
+            shutdown.wait(30.0)   # until the parent's stop is requested here too
+
+    def write(event):
+        with open(log, "a") as fh:
+            fh.write(json.dumps({"event": event, "ticks": clock.ticks, "torque": any(s.torque_on for s in bus.servos),
+                                 "at_rest": bool(np.allclose(drv.last_goal_rad, profile.rest_pose_rad()))}) + "\n")
+
+    class Logged(RobotSink):
+        def open(self):
+            try:
+                return super().open()
+            finally:
+                write("open")
+
+        def close(self):
+            now["phase"] = "close"
+            drv.last_goal_rad = np.zeros(profile.num_servos)   # as if the dance left it at zero
+            clock.ticks = 0
+            super().close()
+            write("close")
+
+    drv.sleep = sleep
+    return Logged(profile, driver=drv)
+
+
+def _read_log(path):
+    import json
+
+    return [json.loads(line) for line in open(path)]
+
+
+def test_a_stop_while_the_robots_process_eases_at_open_gives_the_open_up(tmp_path):
+    from mdot_live.core.shutdown import StopRequested
+    from mdot_live.live.process_sink import ProcessSink
+
+    log, marker = tmp_path / "log", tmp_path / "easing"
+    sink = ProcessSink(_robot_in_a_process, {"log": str(log), "marker": str(marker), "phase": "open"}, name="robot",
+                       holds_hardware=True)
+    with pytest.raises(StopRequested, match=r"robot process .*start pose.*torque off"):
+        sink.open_unless(marker.exists)      # the stop comes once the child eases
+    assert _read_log(log) == [{"event": "open", "ticks": 1, "torque": False, "at_rest": False}]
+
+
+def test_a_second_stop_while_the_robots_process_eases_to_rest_lets_it_go(tmp_path):
+    import threading
+
+    from mdot_live.core import shutdown
+    from mdot_live.live.process_sink import ProcessSink
+
+    log, marker = tmp_path / "log", tmp_path / "easing"
+    with shutdown.routed():
+        sink = ProcessSink(_robot_in_a_process, {"log": str(log), "marker": str(marker), "phase": "close"},
+                           name="robot", holds_hardware=True)
+        assert sink.open_unless(lambda: False)
+        shutdown.request()                   # the first stop ends the show: not passed on
+        done = threading.Event()
+
+        def second_stop():
+            while not marker.exists() and not done.wait(0.01):
+                pass
+            shutdown.request()
+
+        threading.Thread(target=second_stop, daemon=True).start()
+        try:
+            sink.close()
+        finally:
+            done.set()
+    assert [(r["event"], r["torque"], r["at_rest"]) for r in _read_log(log)] == [("open", True, True),
+                                                                                 ("close", False, False)]
+    assert _read_log(log)[1]["ticks"] == 1

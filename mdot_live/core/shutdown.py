@@ -7,8 +7,9 @@ the handler :func:`routed` installs, and code that must stop checks it (:func:`c
 :class:`StopRequested` at a safe point). Outside a :func:`deferred` section the handler also raises
 :class:`StopRequested` at once, so ordinary commands stop where they stand; inside one (a
 performance, a robot moving) it only sets the event, and the code ends through its own safe
-shutdown (servos eased to rest, torque off, recording written) without being cut short, even by a
-second signal.
+shutdown (servos eased to rest, torque off, recording written) without being cut short. A second
+signal there raises nothing either; it only hurries the robot: code that asks :func:`since` (the
+robot's ease to rest at close) stops easing, holds, and turns torque off at once.
 
 Example
 -------
@@ -27,14 +28,15 @@ from __future__ import annotations
 import signal
 import threading
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
-__all__ = ["StopRequested", "check", "deferred", "request", "requested", "routed", "signal_name", "wait"]
+__all__ = ["StopRequested", "check", "deferred", "request", "requested", "requests", "routed", "signal_name", "since",
+           "wait"]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 _event = threading.Event()
-_state = {"deferred": 0, "signum": None}
+_state = {"deferred": 0, "signum": None, "count": 0}
 
 
 class StopRequested(KeyboardInterrupt):
@@ -44,6 +46,19 @@ class StopRequested(KeyboardInterrupt):
 def requested() -> bool:
     """Whether a stop was requested since :func:`routed` was entered."""
     return _event.is_set()
+
+
+def requests() -> int:
+    """How many stop requests came since :func:`routed` was entered (each signal, each :func:`request`)."""
+    return _state["count"]
+
+
+def since() -> Callable[[], bool]:
+    """A callable, true once a stop is requested after this call: the *next* stop, not the one
+    already in. Code that is shutting down because of a stop asks it whether a second one came
+    (the robot's ease to rest at close, cut short by a second Ctrl-C)."""
+    before = _state["count"]
+    return lambda: _state["count"] > before
 
 
 def signal_name() -> str | None:
@@ -67,6 +82,7 @@ def request(signum: int | None = None) -> None:
     """Ask to stop, as a signal does (thread-safe; tests and embedding code use it)."""
     if _state["signum"] is None:
         _state["signum"] = signum
+    _state["count"] += 1
     _event.set()
 
 
@@ -97,7 +113,7 @@ def routed() -> Iterator[None]:
         yield
         return
     _event.clear()
-    _state["signum"] = None
+    _state["signum"], _state["count"] = None, 0
     previous = {s: signal.signal(s, _handler) for s in STOP_SIGNALS}
     try:
         yield
@@ -105,4 +121,4 @@ def routed() -> Iterator[None]:
         for s, handler in previous.items():
             signal.signal(s, signal.SIG_DFL if handler is None else handler)
         _event.clear()
-        _state["signum"] = None
+        _state["signum"], _state["count"] = None, 0

@@ -28,9 +28,10 @@ __all__ = ["N_COUNTERS", "SlotWriter", "clock_main", "error_message", "run_clock
 # deadline, the clock is set, the first and the last tick queued (-1: none), ticks due, ticks the
 # clock woke a whole period or more late for, ticks whose pose was not queued within a period of
 # their deadline, poses handed over late because they were queued after their deadline (within the
-# period: the live process was behind its lead, the sink still got them).
-SEQ, CLOSING, SENT, SKIPPED, CLOCK, FIRST, LAST, DUE, LATE, DRY, TARDY = range(11)
-N_COUNTERS = 11
+# period: the live process was behind its lead, the sink still got them). The sink's: the parent's
+# stop requests passed on while it opens or closes (a robot's eases heed them, process_sink.py).
+SEQ, CLOSING, SENT, SKIPPED, CLOCK, FIRST, LAST, DUE, LATE, DRY, TARDY, STOPS = range(12)
+N_COUNTERS = 12
 QUEUE_POLL_S = 0.0005
 """How often the clock looks for a pose not queued by its deadline (until a period after it)."""
 JITTER_CAPACITY = 60_000

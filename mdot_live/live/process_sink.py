@@ -40,7 +40,11 @@ Failure and shutdown:
   :meth:`close`: the clock process hands over every pose still queued, on time, and exits; the
   sink's process takes the last pose, closes its sink (the simulated robot eases to rest, a video
   file is finished) and exits, and the parent joins them. A child whose parent vanished closes
-  itself.
+  itself;
+- the parent's stops reach the sink's process while it opens or closes (``STOPS``, requested there
+  too): in :meth:`ProcessSink.open_unless` of a sink that ``holds_hardware`` one stops the robot's
+  ease at open (held, torque off, ``StopRequested``); one while :meth:`ProcessSink.close` waits ends
+  the ease to rest where it is (held, torque off).
 """
 
 from __future__ import annotations
@@ -50,12 +54,14 @@ import multiprocessing as mp
 import os
 import threading
 import time
+from contextlib import contextmanager
 from multiprocessing.connection import wait as wait_any
 from typing import Callable
 
 import numpy as np
 
-from mdot_live.live.clock import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, N_COUNTERS, SENT, SEQ, SKIPPED,
+from mdot_live.core import shutdown
+from mdot_live.live.clock import (CLOCK, CLOSING, DRY, DUE, FIRST, LAST, LATE, N_COUNTERS, SENT, SEQ, SKIPPED, STOPS,
                                      TARDY, SlotWriter, clock_main, error_message, ignore_stop_signals, wait_for_bell)
 from mdot_live.core.errors import ConfigError, MdotError
 from mdot_live.core.motion import POSE_ROW
@@ -66,6 +72,7 @@ __all__ = ["ProcessSink", "pack_row", "row_length", "unpack_row"]
 
 _ROT = NUM_JOINTS * 9
 _FRAME = 1 + POSE_ROW  # a look-ahead pose in a row: its time after the tick's, then the pose
+STOP_POLL_S = 0.02  # how often stops are looked for while a sink opens or closes
 
 
 def row_length(ahead: int) -> int:
@@ -111,15 +118,41 @@ def _read_slot(slot: np.ndarray, time_s, state) -> tuple[int, np.ndarray, float]
         time.sleep(0.0001)
 
 
+@contextmanager
+def _stops_passed_on(state, seen: list[int]):
+    """Within: each stop the parent passed on (``state[STOPS]``) is requested in this process too
+    (:func:`mdot_live.core.shutdown.request`, which a robot sink's eases ask every tick); the
+    backlog at once. ``seen[0]``: how many were requested so far."""
+    def catch_up() -> None:
+        while seen[0] < int(state[STOPS]):
+            seen[0] += 1
+            shutdown.request()
+
+    def watch() -> None:
+        while not done.wait(STOP_POLL_S):
+            catch_up()
+
+    catch_up()
+    done = threading.Event()
+    watcher = threading.Thread(target=watch, name="mdot-stops", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        done.set()
+        watcher.join()
+
 
 def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn) -> None:
     """The sink's process: build and open the sink, send the newest pose until told to close."""
-    ignore_stop_signals()  # Ctrl-C and SIGTERM are the parent's: it closes us
+    ignore_stop_signals()  # Ctrl-C and SIGTERM are the parent's: it closes us, passing its stops on
     parent_pid = os.getppid()
     slot = np.frombuffer(row, dtype=np.float32)
+    seen = [0]
     try:
         sink = factory(**kwargs)
-        sink.open()
+        with _stops_passed_on(state, seen):
+            sink.open()
     except BaseException as exc:
         conn.send(error_message(exc))
         return
@@ -146,7 +179,8 @@ def _sink_child(factory: Callable, kwargs: dict, row, time_s, state, bell, conn)
         message = error_message(exc)
     finally:
         try:
-            sink.close()
+            with _stops_passed_on(state, seen):
+                sink.close()
         except BaseException as exc:
             if message[0] == "closed":
                 message = error_message(exc)
@@ -316,8 +350,8 @@ class ProcessSink:
         cls = MdotError
         try:
             found = getattr(importlib.import_module(module), qualname)
-            if isinstance(found, type) and issubclass(found, MdotError):
-                cls = found
+            if isinstance(found, type) and issubclass(found, (MdotError, shutdown.StopRequested)):
+                cls = found  # a stop passed on (a robot's open given up) stays a stop
         except (ImportError, AttributeError):
             pass
         what = text if cls is not MdotError or qualname == "MdotError" else f"{qualname}: {text}"
@@ -404,8 +438,9 @@ class ProcessSink:
 
         Opening takes seconds (a process started, pybullet loaded), so it runs on a helper thread
         while this one polls ``stop``. On a stop a sink without hardware has its half-started
-        processes killed and returns False; one with hardware (``holds_hardware``) is waited for and
-        returns True, so the caller closes it the safe way. An error while opening is raised here.
+        processes killed and returns False; one with hardware (``holds_hardware``) is passed the stop
+        (its robot stops easing, is held, lets go: ``StopRequested``) or, if open first, returns True,
+        so the caller closes it the safe way. An error while opening is raised here.
         """
         before = {c.pid for c in mp.active_children()}
         outcome: dict = {}
@@ -421,7 +456,9 @@ class ProcessSink:
         opener.start()
         killed = False
         while opener.is_alive():
-            if not self.holds_hardware and stop():
+            if self.holds_hardware and stop():
+                self._pass_stop_on(1)
+            elif stop():
                 killed = True
                 for child in mp.active_children():
                     if child.pid not in before:
@@ -492,13 +529,19 @@ class ProcessSink:
         if self._sink is None:
             return
         errors = {}  # child label -> its error (an error message or an MdotError)
+        hurry, stops = shutdown.since(), int(self._state[STOPS]) + 1  # a stop from now on: passed on
         for child, state, bell in ((self._clock, getattr(self, "_cstate", None), getattr(self, "_cbell", None)),
                                    (self._sink, self._state, self._bell)):
             if child is None:
                 continue
             state[CLOSING] = 1
             bell.release()
-            message = child.wait(self.close_timeout_s)
+            deadline = time.monotonic() + self.close_timeout_s
+            while (left := deadline - time.monotonic()) > 0 and not wait_any(
+                    [child.conn, child.proc.sentinel], timeout=min(STOP_POLL_S, left)):
+                if hurry():
+                    self._pass_stop_on(stops)  # the robot's ease to rest ends where it is
+            message = child.message()
             child.proc.join(5.0)
             if message is None and child.proc.exitcode is None:
                 child.kill()
@@ -519,6 +562,12 @@ class ProcessSink:
             if isinstance(err, tuple):
                 self._raise_from(err, label)
             raise err
+
+    def _pass_stop_on(self, stops: int) -> None:
+        """Have the sink's process seen ``stops`` stops (``STOPS``, see :func:`_stops_passed_on`)."""
+        state = getattr(self, "_state", None)  # made by open(), maybe still on the opener thread
+        if state is not None and state[STOPS] < stops:
+            state[STOPS] = stops
 
     def _abort(self) -> None:
         """After one child failed: ask the others to close their end (a robot eases to rest), then
