@@ -32,6 +32,8 @@ import time
 import numpy as np
 import torch
 
+from mdot_live.commands.perform import ROBOT_MODE, ROBOT_MODES
+
 
 def load_generator(args):
     from mdot_live.dance.generator import Generator
@@ -155,6 +157,7 @@ def main() -> None:
     p.add_argument("--style", default="cha-cha")
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
+    p.add_argument("--robot-mode", choices=ROBOT_MODES, default=ROBOT_MODE, help="the simulator's retargeting mode (--sim)")
     p.add_argument("--sim", action="store_true", help="also drive the simulator (in its own process), as mdot perform does")
     args = p.parse_args()
     default_threads = torch.get_num_threads()  # before the live path pins torch to one thread
@@ -182,7 +185,7 @@ def main() -> None:
     if args.sim:
         from mdot_live.commands._sinks import open_sim_process
 
-        sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
+        sinks.append(open_sim_process(rate_hz=args.rate, clocked=True, mode=args.robot_mode))
     perf = Performance(source, gen, sinks, config=config, tracker=tracker)
     report = perf.run()
     print(f"control loop + live run jitter p50 {report.jitter_p50_ms:6.3f} ms  p99 {report.jitter_p99_ms:6.3f} ms   "

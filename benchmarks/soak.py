@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mdot_live.commands.perform import ROBOT_MODE, ROBOT_MODES
+
 
 def rss_mb(pid: int | str = "self") -> float:
     """Resident set size of a process in MiB (Linux ``/proc/<pid>/statm``; 0 if it is gone)."""
@@ -124,6 +126,7 @@ def main() -> None:
     p.add_argument("--tracker", choices=("net", "onset"), default="net")
     p.add_argument("--sim", action="store_true", help="also drive the simulator (in its own process)")
     p.add_argument("--realtime-priority", type=int, default=None, help="SCHED_FIFO priority of the control thread")
+    p.add_argument("--robot-mode", choices=ROBOT_MODES, default=ROBOT_MODE, help="the simulator's retargeting mode (--sim)")
     p.add_argument("--probe", action="store_true",
                    help="log garbage collections, slow calls and the context of each live-process stall "
                         "(stall_probe.py), each stall against the music's tempo changes and the beats")
@@ -161,7 +164,7 @@ def main() -> None:
     out = Path(tempfile.mkdtemp(prefix="mdot-soak-"))
     sinks = [Recorder(out / "soak.npz", rate_hz=args.rate)]
     if args.sim:
-        sinks.append(open_sim_process(rate_hz=args.rate, clocked=True))
+        sinks.append(open_sim_process(rate_hz=args.rate, clocked=True, mode=args.robot_mode))
     tracker = config.tracker(fc, activation=args.tracker)
     perf = Performance(ArraySource(music.y, sr=fc.sr, play=False, name="soak music"), gen, sinks,
                        config=config, tracker=tracker)

@@ -35,6 +35,9 @@ from robot.kinematics import (RobotKinematics, bounded_follow, convex_hull_2d, i
 from robot.profile import RobotProfile
 
 MODES = ("dance", "stable", "upper", "full")
+DEFAULT_MODE = "dance"
+"""The mode of ``mdot sim play``, ``mdot perform`` and the sinks when none is named: the whole body
+dances, with steps (``stable`` and ``upper`` are the cautious ones)."""
 PREVIEW_S = 0.5
 """How far ahead ``dance`` mode sees the dance, seconds (about a beat): ``mdot sim play
 --preview-s``'s default and the look-ahead ``mdot perform --robot-mode dance`` asks for."""
@@ -99,7 +102,7 @@ class Retargeter:
         Minimum distance of the centre of mass inside the support polygon (stable mode).
     """
 
-    def __init__(self, profile: RobotProfile, mode: str = "stable", control_rate_hz: float | None = None,
+    def __init__(self, profile: RobotProfile, mode: str = DEFAULT_MODE, control_rate_hz: float | None = None,
                  *, margin_m: float = 0.015, has_imu: bool = False):
         if mode not in MODES:
             raise ValueError(f"unknown retargeting mode {mode!r}; expected one of {', '.join(MODES)}")

@@ -26,7 +26,7 @@ from mdot_live.core.errors import ConfigError
 from mdot_live.live.sinks import LookAheadBuffer
 from robot.dynamixel import DynamixelDriver
 from robot.profile import RobotProfile, load_profile
-from robot.retarget import Retargeter, look_ahead_s
+from robot.retarget import DEFAULT_MODE, Retargeter, look_ahead_s
 
 
 class RobotSink:
@@ -51,7 +51,7 @@ class RobotSink:
     """
 
     def __init__(self, profile: str | Path | RobotProfile = "op3", *, port: str | None = None,
-                 mode: str = "stable", control_rate_hz: float | None = None,
+                 mode: str = DEFAULT_MODE, control_rate_hz: float | None = None,
                  driver: DynamixelDriver | None = None, preview_s: float | None = None):
         self.profile = profile if isinstance(profile, RobotProfile) else load_profile(profile)
         self.retargeter = Retargeter(self.profile, mode, control_rate_hz,

@@ -21,7 +21,7 @@ from mdot_live.core.errors import ConfigError, DataError
 from mdot_live.core.motion import Motion
 from mdot_live.export.npz import motion_from_aist, read_npz
 from mdot_live.core.skeleton import JOINT_INDEX, NUM_JOINTS
-from robot.retarget import PREVIEW_S
+from robot.retarget import DEFAULT_MODE, PREVIEW_S
 
 
 def load_dance(path: str | Path) -> Motion:
@@ -109,7 +109,7 @@ def resample_translation(motion: Motion, rate_hz: float, n: int) -> np.ndarray:
     return np.stack([np.interp(f, frames, motion.root_translation[:, i]) for i in range(3)], axis=1)
 
 
-def play(dance: str | Path | Motion, *, profile="op3", mode: str = "stable", video: str | Path | None = None,
+def play(dance: str | Path | Motion, *, profile="op3", mode: str = DEFAULT_MODE, video: str | Path | None = None,
          gui: bool = False, beside: bool = False, fixed_base: bool = False, duration_s: float | None = None,
          faults=None, control_rate_hz: float | None = None, fidelity_every: int = 5,
          trace: str | Path | None = None, push=None, preview_s: float = PREVIEW_S) -> dict:

@@ -19,6 +19,7 @@ import numpy as np
 from mdot_live.core.errors import ConfigError
 from robot.dynamixel import DynamixelDriver
 from robot.profile import RobotProfile, load_profile
+from robot.retarget import DEFAULT_MODE
 from robot.sink import RobotSink
 from sim.simulator import Simulator
 from sim.trace import SimTrace
@@ -50,7 +51,7 @@ class SimSink(RobotSink):
         ``dance`` mode: the live look-ahead asked for (:class:`robot.sink.RobotSink`).
     """
 
-    def __init__(self, profile: str | Path | RobotProfile = "op3", *, mode: str = "stable", gui: bool = False,
+    def __init__(self, profile: str | Path | RobotProfile = "op3", *, mode: str = DEFAULT_MODE, gui: bool = False,
                  video: str | Path | None = None, beside: bool = False, fixed_base: bool = False,
                  faults: FaultPlan | None = None, control_rate_hz: float | None = None, video_fps: float = 25.0,
                  video_path: str | Path | None = None, trace: str | Path | bool | None = None,

@@ -121,7 +121,7 @@ def test_the_simulator_runs_in_its_own_process_and_records_its_video(tmp_path):
     from mdot_live.commands._sinks import open_sim_process
 
     video = tmp_path / "sim.gif"
-    sink = open_sim_process(video_path=video, rate_hz=50.0)
+    sink = open_sim_process(video_path=video, rate_hz=50.0, mode="stable")
     with sink:
         for k in range(25):
             sink.send(ROT, TRANS, k / 50)

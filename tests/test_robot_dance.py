@@ -216,3 +216,16 @@ def test_no_step_begins_while_the_torso_is_tilted(tilt_deg, kept):
     dc._guard(imu)
     assert (waiting in dc.steps) is kept
     assert swinging in dc.steps and swinging.land_k == 35        # under the 7-degree guard: untouched
+
+
+def test_dance_is_the_default_mode_everywhere():
+    import inspect
+
+    from mdot_live.commands.perform import ROBOT_MODE
+    from robot.retarget import DEFAULT_MODE, Retargeter
+    from robot.sink import RobotSink
+    from sim.sink import SimSink
+
+    assert ROBOT_MODE == DEFAULT_MODE == "dance"
+    for f in (Retargeter.__init__, RobotSink.__init__, SimSink.__init__, play):
+        assert inspect.signature(f).parameters["mode"].default == DEFAULT_MODE

@@ -24,7 +24,7 @@ __all__ = ["open_robot_process", "open_robot_sink", "open_sim_process", "open_si
 
 
 def open_sim_sink(*, profile: str = "op3", gui: bool = False, video_path: str | Path | None = None,
-                  rate_hz: float = 50.0, trace_path: str | Path | None = None, mode: str = "stable",
+                  rate_hz: float = 50.0, trace_path: str | Path | None = None, mode: str,
                   preview_s: float | None = None):
     """The pybullet simulator behind the virtual Dynamixel bus (``sim.sink.SimSink``).
 
@@ -49,7 +49,7 @@ def _look_ahead_s(mode: str, preview_s: float | None) -> float:
 
 def open_sim_process(*, profile: str = "op3", gui: bool = False, video_path: str | Path | None = None,
                      rate_hz: float = 50.0, clocked: bool = False, trace_path: str | Path | None = None,
-                     mode: str = "stable", preview_s: float | None = None):
+                     mode: str, preview_s: float | None = None):
     """The simulator of :func:`open_sim_sink` built and driven in its own process.
 
     Returns a :class:`mdot_live.live.process_sink.ProcessSink` (``sent``, ``skipped``): newest pose
@@ -66,7 +66,7 @@ def open_sim_process(*, profile: str = "op3", gui: bool = False, video_path: str
                        rate_hz=rate_hz)
 
 
-def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0, mode: str = "stable",
+def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0, mode: str,
                     preview_s: float | None = None):
     """The real robot on a serial port (``robot.sink.RobotSink``), poses retargeted to servos in
     ``mode`` (:mod:`robot.retarget`; ``preview_s``: as :func:`open_sim_sink`)."""
@@ -78,7 +78,7 @@ def open_robot_sink(*, profile: str = "op3", port: str | None = None, rate_hz: f
 
 
 def open_robot_process(*, profile: str = "op3", port: str | None = None, rate_hz: float = 50.0,
-                       mode: str = "stable", preview_s: float | None = None):
+                       mode: str, preview_s: float | None = None):
     """The robot of :func:`open_robot_sink` in its own process, fed on time by a clock process (a
     clocked :class:`mdot_live.live.process_sink.ProcessSink`): the control loop queues each pose ahead
     and it reaches the robot's process at its time; a robot process whose live process vanished

@@ -14,6 +14,10 @@ from pathlib import Path
 
 STYLES = ("auto", "waltz", "tango", "cha-cha", "rumba")
 OUTPUTS = ("sim", "robot", "record")
+ROBOT_MODES = ("dance", "stable", "upper")
+ROBOT_MODE = "dance"
+"""The commands' default retargeting mode, ``robot.retarget.DEFAULT_MODE`` (a test holds them equal;
+written out so that parsing the command line does not import the robot's packages)."""
 # Demo music per style: (beats per bar, tempo in BPM), typical ballroom tempi.
 
 
@@ -28,9 +32,9 @@ def add_perform_arguments(p: argparse.ArgumentParser) -> None:
                         "unless --no-record")
     p.add_argument("--profile", default="op3", help="robot profile name or YAML path (default: op3)")
     p.add_argument("--port", default=None, help="serial port of the robot for --output robot")
-    p.add_argument("--robot-mode", choices=("stable", "dance", "upper"), default="stable",
-                   help="how the robot follows the dance (docs/robot.md): stable (default, feet planted), "
-                        "dance (whole body with steps; experimental: it still falls on some dances), upper")
+    p.add_argument("--robot-mode", choices=ROBOT_MODES, default=ROBOT_MODE,
+                   help="how the robot follows the dance (docs/robot.md): dance (default: the whole body, with "
+                        "steps), stable (feet planted), upper (arms and head)")
     p.add_argument("--preview-s", type=float, default=None, metavar="S",
                    help="dance mode: how far ahead the robot's step and balance plan sees the dance, seconds "
                         "(default: as mdot sim play, about one beat; 0: none); the live look-ahead reaches only "

@@ -6,16 +6,18 @@ from __future__ import annotations
 import argparse
 import json
 
+from mdot_live.commands.perform import ROBOT_MODE
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sim", help="simulate the robot in pybullet")
     ssub = p.add_subparsers(dest="sim_command", metavar="SIMCOMMAND")
     play = ssub.add_parser("play", help="play a dance .npz through retarget -> driver -> virtual bus -> pybullet")
     play.add_argument("dance", help="dance file (.npz: AIST++ keys or a prepared sequence)")
-    play.add_argument("--mode", choices=("stable", "dance", "upper", "full"), default="stable",
-                      help="retargeting mode (docs/robot.md): stable (default: feet planted), dance (whole body "
-                           "with steps and dynamic balance; experimental), upper, full (the human's legs open loop: "
-                           "only with --fixed-base)")
+    play.add_argument("--mode", choices=("dance", "stable", "upper", "full"), default=ROBOT_MODE,
+                      help="retargeting mode (docs/robot.md): dance (default: the whole body, with steps and "
+                           "dynamic balance), stable (feet planted), upper (arms and head), full (the human's legs "
+                           "open loop: only with --fixed-base)")
     play.add_argument("--preview-s", type=float, default=None,
                       help="how far ahead dance mode sees the dance, seconds (default: robot.retarget.PREVIEW_S, "
                            "about one beat)")
