@@ -53,6 +53,8 @@ J = JOINT_INDEX
 # SMPL (x left, y up, z forward) -> robot (x forward, y left, z up)
 C = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 HUMAN_FEET = ("left_ankle", "right_ankle")
+MAX_CATCH_UP_TICKS = 5
+"""The most control ticks one :meth:`DanceController.step` moves the plan on by (poses skipped)."""
 
 
 @dataclass(frozen=True)
@@ -340,14 +342,20 @@ class DanceController:
     # -- one tick --------------------------------------------------------------------------------
     def step(self, rotations: np.ndarray, root_translation: np.ndarray | None,
              preview: list[tuple[np.ndarray, np.ndarray | None]] | None,
-             human: dict[str, float], imu=None) -> dict[str, float]:
+             human: dict[str, float], imu=None, ticks: int = 1) -> dict[str, float]:
         """Joint angles (rad, by name) for this tick.
 
         ``preview`` holds the coming ticks' ``(rotations, root_translation)`` (the look-ahead;
         none or empty: the plan sees only the present), ``human`` the retargeted human angles
         (arms, head, legs' shape), ``imu`` the latest :class:`robot.imu.ImuReading` or None.
+        ``ticks``: control ticks since the previous call (more than 1 when the sink had no time
+        for a pose): the plan moves on by as many, so it stays on the music's and the floor's
+        time (the lift-offs and touchdowns it jumped over still happen); a gap longer than
+        ``MAX_CATCH_UP_TICKS`` moves it on by that many (the pendulum's plan is not extrapolated).
         """
-        k = self.k
+        ticks = min(max(1, int(ticks)), MAX_CATCH_UP_TICKS)
+        self.k += ticks - 1
+        k, since = self.k, self.k - ticks
         frames = [(rotations, root_translation)] + list(preview or [])
         for j, (rot, root) in enumerate(frames):
             if k + j > self._seen:
@@ -358,16 +366,16 @@ class DanceController:
         # a step whose lift-off tick arrives starts its swing from where the foot is
         for st in self.steps:
             f = FEET[st.foot]
-            if st.lift_k == k:
+            if since < st.lift_k <= k:
                 st.start = self.feet[f].copy()
-            if st.land_k == k:
+            if since < st.land_k <= k:
                 self.feet[f] = st.target.copy()
-                self._last_land_k = k
+                self._last_land_k = st.land_k
         self.steps = [st for st in self.steps if st.land_k >= k]
         # balance over the look-ahead
         ahead = max(1, int(round(self.s.horizon_s * self.rate_hz / self.s.planner_dt_ticks)))
         supports = [self._support(k + (i + 1) * self.s.planner_dt_ticks) for i in range(ahead)]
-        plan = self.planner.step(supports, self.dt_s)
+        plan = self.planner.step(supports, self.dt_s * ticks)
         # feet now
         poses = {}
         for i, f in enumerate(FEET):
@@ -384,7 +392,8 @@ class DanceController:
         else:
             target = np.concatenate([[human.get(n, 0.0) for n in self._leg_names], self._torso_angles(k)])
         self._posture, self._posture_v = bounded_follow(self._posture, self._posture_v, target,
-                                                         self._posture_speed, self._posture_accel, self.dt_s)
+                                                         self._posture_speed, self._posture_accel,
+                                                         self.dt_s * ticks)
         hint = dict(human)
         hint.update(zip(self._leg_names, map(float, self._posture[:-3])))
         turn, lean, roll = self._posture[-3:]

@@ -321,10 +321,11 @@ class Retargeter:
         return np.array([angles.get(j, rest[i]) for i, j in enumerate(self.profile.joint_names)])
 
     def retarget(self, rotations: np.ndarray, root_translation: np.ndarray | None = None,
-                 preview: list | None = None, imu=None) -> np.ndarray:
+                 preview: list | None = None, imu=None, ticks: int = 1) -> np.ndarray:
         """Joint angles (rad, profile order) for one SMPL pose ``(24, 3, 3)``, smoothed, not clipped.
 
-        Consecutive calls are one control tick apart. A non-finite angle is held at the last
+        Consecutive calls are one control tick apart (``ticks`` apart when poses were skipped:
+        dance mode's plan moves on by as many). A non-finite angle is held at the last
         output (``non_finite`` counts those joint-ticks; ``out_of_limits`` those where the
         human's angle was outside the limits), then the two-tap average smooths. The result may
         leave ``[lower, upper]`` or step faster than the velocity limit: the driver's
@@ -342,7 +343,7 @@ class Retargeter:
             self.out_of_limits += int(np.count_nonzero((wanted < self.lower) | (wanted > self.upper)))
         raw = wanted
         if self.dance is not None:
-            raw = self.to_vector(self.dance.step(rotations, root_translation, preview, human, imu))
+            raw = self.to_vector(self.dance.step(rotations, root_translation, preview, human, imu, ticks))
             finite = np.isfinite(raw)
         raw = np.where(finite, raw, self._out)
         smooth = raw if self._prev_raw is None else 0.5 * (raw + self._prev_raw)

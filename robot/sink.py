@@ -64,6 +64,7 @@ class RobotSink:
         self.look_ahead_s = look_ahead_s(mode, preview_s)
         self._ahead = LookAheadBuffer(rate, self.look_ahead_s) if self.look_ahead_s > 0 else None
         self.is_open = False
+        self._last_tick: int | None = None
 
     def open(self) -> "RobotSink":
         d = self.driver
@@ -93,8 +94,14 @@ class RobotSink:
             self._ahead.add(ahead)
             if preview is None:
                 preview = self._ahead.preview(time_s, rotations, root_translation)
+        ticks = 1
+        if time_s is not None:                     # a pose the sink had no time for is a tick missed
+            tick = round(float(time_s) * self.retargeter.control_rate_hz)
+            if self._last_tick is not None:
+                ticks = max(1, tick - self._last_tick)
+            self._last_tick = tick
         imu = getattr(self.driver, "imu", None)
-        return self.driver.write_goals(self.retargeter.retarget(rotations, root_translation, preview, imu))
+        return self.driver.write_goals(self.retargeter.retarget(rotations, root_translation, preview, imu, ticks))
 
     def close(self) -> None:
         """Ease to the rest pose, torque off, close the port (safe to call twice); a stop that comes

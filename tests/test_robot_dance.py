@@ -229,3 +229,48 @@ def test_dance_is_the_default_mode_everywhere():
     assert ROBOT_MODE == DEFAULT_MODE == "dance"
     for f in (Retargeter.__init__, RobotSink.__init__, SimSink.__init__, play):
         assert inspect.signature(f).parameters["mode"].default == DEFAULT_MODE
+
+
+def test_skipped_ticks_move_the_plan_on_and_land_the_steps_they_jump_over():
+    # A pose the sink had no time for is a control tick missed: the plan must stay on the
+    # stream's time, and a touchdown inside the gap must still put the foot down where planned.
+    from robot.dance import DanceController, RobotStep
+    from robot.profile import load_profile
+    from robot.retarget import Retargeter
+    from sim.play import resample
+
+    prof = load_profile("op3")
+    rt = Retargeter(prof, "dance")
+    rest = dict(zip(prof.joint_names, prof.rest_pose_rad()))
+    frames = resample(marching([], 2.0), rt.control_rate_hz, None)
+    dc = DanceController(prof, rt.control_rate_hz, rt._leg_scale)
+    for rot in frames[:10]:
+        dc.step(rot, np.zeros(3), None, rest)
+    target = dc.feet["l_foot"] + np.array([0.01, 0.005, 0.0])
+    dc.steps = [RobotStep(0, 11, 20, dc.feet["l_foot"].copy(), target)]
+    for rot in frames[10:19]:
+        dc.step(rot, np.zeros(3), None, rest)
+    dc.step(frames[21], np.zeros(3), None, rest, ticks=3)           # ticks 19 and 20 were skipped
+    assert dc.k == 22                                              # on the stream's tick count
+    assert np.allclose(dc.feet["l_foot"], target) and not dc.steps  # the touchdown at 20 happened
+    assert np.allclose(dc.wb.frame("l_foot")[:3, 3], target, atol=2e-3)
+    dc.step(frames[22], np.zeros(3), None, rest, ticks=1000)       # a long stall: bounded catch-up
+    assert dc.k == 23 + 4
+
+
+def test_the_robot_sink_counts_the_ticks_between_poses():
+    from sim.sink import SimSink
+
+    seen = []
+    with SimSink("op3", mode="dance", control_rate_hz=50.0) as sink:
+        step = sink.retargeter.dance.step
+
+        def spy(*a, **k):
+            seen.append(a[5] if len(a) > 5 else k.get("ticks", 1))
+            return step(*a, **k)
+
+        sink.retargeter.dance.step = spy
+        rot = np.tile(np.eye(3), (24, 1, 1))
+        for t in (0.0, 0.02, 0.04, 0.10, 0.12):
+            sink.send(rot, np.zeros(3), t)
+    assert seen == [1, 1, 1, 3, 1]
