@@ -179,7 +179,7 @@ def test_the_robot_sink_asks_only_in_dance_mode_and_passes_the_look_ahead_as_the
     sink = RobotSink("op3", mode=mode, control_rate_hz=RATE_HZ, driver=FakeDriver())
     assert sink.look_ahead_s == (PREVIEW_S if asks else 0.0)
     seen = []
-    sink.retargeter.retarget = lambda rot, root, preview, imu: seen.append(preview) or np.zeros(3)
+    sink.retargeter.retarget = lambda rot, root, preview, imu, ticks=1: seen.append(preview) or np.zeros(3)
     rot, trans = beat_poses(0)
     sink.send(rot[0], trans[0], 0.0, ahead=[(rot[j], trans[j], j / RATE_HZ) for j in range(1, 4)])
     sink.send(rot[1], trans[1], 1 / RATE_HZ, ahead=[(rot[j], trans[j], j / RATE_HZ) for j in range(4, 6)])
