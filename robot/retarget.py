@@ -10,7 +10,8 @@ Method
    shoulder ``Ry(pitch) Rx(roll) Rz(twist)`` (the twist, about the bone, is dropped), elbow and
    knee by the bone's direction in the robot's (actual) parent link, hip ``Rz Rx Ry``, ankle
    ``Ry Rx``, head ``Rz Ry``. Mirroring and servo signs live in the profile.
-4. Legs by mode. ``stable``: both feet stay planted; the torso may squat (from the human knee
+4. Legs by mode. ``dance`` (the default): the whole body with steps and dynamic balance
+   (:mod:`robot.dance`). ``stable``: both feet stay planted; the torso may squat (from the human knee
    bend), sway and lean (from the pelvis over the feet and the chest tilt), each bounded, then
    scaled down until the whole-body centre of mass (URDF masses) is inside the feet's support
    polygon with ``margin_m``; leg angles come from closed-form leg IK. ``full``: each leg takes the
@@ -91,10 +92,10 @@ class Retargeter:
     Parameters
     ----------
     profile : RobotProfile
-    mode : {"stable", "dance", "upper", "full"}
-        ``stable`` (default): feet planted; ``dance`` (experimental): whole body with steps and
-        dynamic balance (:mod:`robot.dance`); ``upper``: fixed stance; ``full``: the human's legs
-        open loop (for a fixed base only).
+    mode : {"dance", "stable", "upper", "full"}
+        ``dance`` (default, :data:`DEFAULT_MODE`): whole body with steps and dynamic balance
+        (:mod:`robot.dance`); ``stable``: feet planted; ``upper``: fixed stance; ``full``: the
+        human's legs open loop (for a fixed base only).
     control_rate_hz : float, optional
         Rate at which :meth:`retarget` is called (the profile's when omitted): the stance's and
         the dance controller's time step (the driver, built at the same rate, bounds the speed).
