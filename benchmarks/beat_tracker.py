@@ -427,15 +427,22 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
     return True
 
 
-def paired_difference(rows: dict[str, list[dict]], a: str, b: str, n_boot: int = 10000) -> None:
-    """Mean per-clip F difference of rows ``a`` minus ``b`` and its paired bootstrap 95 % interval."""
-    if a not in rows or b not in rows or not rows[a]:
-        return
-    d = np.array([x["F"] for x in rows[a]]) - np.array([x["F"] for x in rows[b]])
+def paired_interval(a: np.ndarray, b: np.ndarray, n_boot: int = 10000) -> tuple[float, float, float]:
+    """Mean of ``a - b`` (per clip) and its paired bootstrap 95 % interval over the clips (seed 0)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     rng = np.random.default_rng(0)
     boot = d[rng.integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
     lo, hi = np.percentile(boot, [2.5, 97.5])
-    print(f"{a.strip()} minus {b.strip()}: F {d.mean():+.3f} (paired bootstrap 95 % {lo:+.3f} .. {hi:+.3f}, "
+    return float(d.mean()), float(lo), float(hi)
+
+
+def paired_difference(rows: dict[str, list[dict]], a: str, b: str, n_boot: int = 10000) -> None:
+    """Print the mean per-clip F difference of rows ``a`` minus ``b`` and its paired bootstrap 95 % interval."""
+    if a not in rows or b not in rows or not rows[a]:
+        return
+    d = np.array([x["F"] for x in rows[a]]) - np.array([x["F"] for x in rows[b]])
+    mean, lo, hi = paired_interval(d, np.zeros_like(d), n_boot)
+    print(f"{a.strip()} minus {b.strip()}: F {mean:+.3f} (paired bootstrap 95 % {lo:+.3f} .. {hi:+.3f}, "
           f"{len(d)} clips; better by > 0.05 on {int(np.sum(d > 0.05))}, worse by > 0.05 on {int(np.sum(d < -0.05))})")
 
 

@@ -26,7 +26,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--profile", default="op3")
     args = ap.parse_args(argv)
-    from robot.dynamixel import DynamixelDriver, bus_time_s
+    from robot.dynamixel import DynamixelDriver
+    from robot.tables import bus_time_s
     from robot.profile import load_profile
     from sim.virtual_bus import VirtualBus
     from sim.serial_port import VirtualPortHandler

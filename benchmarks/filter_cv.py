@@ -62,6 +62,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import hashlib
+import inspect
 import itertools
 import json
 import multiprocessing as mp
@@ -76,13 +77,14 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.beat_tracker import activations, score_events, stream_frames, track
+from benchmarks.beat_tracker import activations, paired_interval, score_events, stream_frames, track
 from mdot_live.audio.features import FeatureConfig, load_audio
 from mdot_live.beats.activation import (
     N_SHIPPED_NETS,
     SHIPPED_TAGS,
     BeatActivationEnsemble,
 )
+from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset
 from training.folds import file_sha1, gtzan_clips
 from training.train_beat_net import FOLD_NET_DIR, fold_net_name
@@ -94,9 +96,9 @@ GRID = {
     "miss_probability": [0.0, 0.1],
     "weak_peak": [0.25, 0.4, 0.6],
 }
-SHIPPED = {"transition_lambda": 100.0, "observation_lambda": 12, "miss_probability": 0.0, "weak_peak": 0.4}
+SHIPPED = {k: inspect.signature(OnlineBeatTracker).parameters[k].default for k in GRID}
+"""The tracker's own defaults for the grid's arguments (the grid must hold them: checked in main)."""
 BLOCK = 1024  # audio samples a block, as beat_tracker.py's default
-N_BOOT = 10000
 
 
 def grid_settings() -> list[dict]:
@@ -114,15 +116,6 @@ def choose(settings: list[dict], mean_f: np.ndarray) -> int:
     best = float(np.max(mean_f))
     tied = [i for i in range(len(settings)) if mean_f[i] >= best - 1e-9]
     return min(tied, key=lambda i: (n_changed(settings[i]), i))
-
-
-def paired_interval(a: np.ndarray, b: np.ndarray, n_boot: int = N_BOOT) -> tuple[float, float, float]:
-    """Mean of a - b and its paired bootstrap 95 % interval over the excerpts (seed 0)."""
-    d = np.asarray(a) - np.asarray(b)
-    rng = np.random.default_rng(0)
-    boot = d[rng.integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
-    lo, hi = np.percentile(boot, [2.5, 97.5])
-    return float(d.mean()), float(lo), float(hi)
 
 
 # -- activations, cached once per excerpt ------------------------------------------------------------

@@ -314,12 +314,16 @@ class DanceController:
             st.u_k += 1
         return self._swing_shape(st, st.u)
 
-    def _swing_shape(self, st: RobotStep, u: float) -> np.ndarray:
-        blend = _min_jerk(u)
-        p = st.start + blend * (st.target - st.start)
+    def _swing_base(self, st: RobotStep, u: float) -> np.ndarray:
+        """The swing from ``start`` to ``target`` at progress ``u``, without the carried offset."""
+        p = st.start + _min_jerk(u) * (st.target - st.start)
         p[2] += self.s.clearance_m * 16.0 * u * u * (1.0 - u) ** 2   # lifts and lands at zero speed
+        return p
+
+    def _swing_shape(self, st: RobotStep, u: float) -> np.ndarray:
+        p = self._swing_base(st, u)
         if st.offset_blend < 1.0:
-            p += st.offset * (1.0 - blend) / (1.0 - st.offset_blend)
+            p += st.offset * (1.0 - _min_jerk(u)) / (1.0 - st.offset_blend)
         return p
 
     def _move_landing(self, st: RobotStep, target: np.ndarray) -> None:
@@ -334,10 +338,7 @@ class DanceController:
             return
         here = self._swing_shape(st, st.u)
         st.target = np.asarray(target, float).copy()
-        st.offset = np.zeros(3)
-        st.offset_blend = 0.0
-        st.offset = here - self._swing_shape(st, st.u)
-        st.offset_blend = blend
+        st.offset, st.offset_blend = here - self._swing_base(st, st.u), blend
 
     # -- one tick --------------------------------------------------------------------------------
     def step(self, rotations: np.ndarray, root_translation: np.ndarray | None,
@@ -442,24 +443,18 @@ class DanceController:
         roll, pitch = self._tilt_error(imu)
         tilt = math.hypot(roll, pitch)
         k = self.k
-        if tilt >= self.s.hold_tilt_rad:
+        if tilt >= min(self.s.hold_tilt_rad, self.s.guard_tilt_rad):
             waiting = [st for st in self.steps if st.lift_k >= k]
             self.status.skipped += len(waiting)
             self.steps = [st for st in self.steps if st.lift_k < k]
         if tilt < self.s.guard_tilt_rad:
             return
         soon = k + max(1, int(round(self.s.guard_land_s * self.rate_hz)))
-        kept = []
-        for st in self.steps:
-            if st.lift_k > k:                     # not begun: dropped
-                self.status.skipped += 1
-                continue
+        for st in self.steps:                      # those left are in the air
             if st.land_k > soon:                   # down within guard_land_s, where it is
                 here = self._swing_pose(st, k)
                 st.land_k, st.land_known = soon, True
                 self._move_landing(st, np.array([here[0], here[1], st.start[2]]))
-            kept.append(st)
-        self.steps = kept
         self._calm_until = k + int(round(self.s.guard_calm_s * self.rate_hz))
         self.status.guarded += 1
 

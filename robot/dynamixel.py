@@ -38,7 +38,6 @@ from robot.tables import (
     HW_FAULT_BITS, OPENCR_IMU_BLOCK, P1_HARDWARE_BITS, XM_ACCEL_UNIT_DPS2, XM_VELOCITY_UNIT_DPS, AX_SPEED_UNIT_DPS,
     Reg,
 )
-from robot.tables import BITS_PER_BYTE, bus_time_s, imu_read_bytes, sync_write_bytes  # noqa: F401 (bus time, kept here)
 
 try:  # pyserial lets termios.error (not an OSError) escape when the device vanishes mid-exchange
     from termios import error as _TermiosError

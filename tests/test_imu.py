@@ -13,7 +13,8 @@ import pytest
 
 from capture_port import CapturePort
 from mdot_live.core.errors import BusError, ConfigError
-from robot.dynamixel import DynamixelDriver, bus_time_s, imu_read_bytes, sync_write_bytes
+from robot.dynamixel import DynamixelDriver
+from robot.tables import bus_time_s, imu_read_bytes, sync_write_bytes
 from robot.imu import ImuReading, decode_imu_block
 from robot.profile import load_profile
 from robot.tables import OPENCR_OP3, Reg

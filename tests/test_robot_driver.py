@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from mdot_live.core import rotations as R
 from mdot_live.core.errors import BusError
-from robot.dynamixel import DynamixelDriver, bus_time_s, sync_write_bytes
+from robot.dynamixel import DynamixelDriver
+from robot.tables import bus_time_s, sync_write_bytes
 from robot.profile import load_profile
 from robot.retarget import Retargeter
 from robot.tables import HW_OVERHEATING, P1_OVERLOAD, Reg
