@@ -11,9 +11,13 @@ first decision, balanced accuracy, confusion matrix; meter: waltz = 3/4. The pai
 count the songs only one of two gets right (exact two-sided sign test on those). CPU: the
 recogniser's own updates (process time), per second of audio.
 
+``--augment K`` / ``--windows N`` add (e) the meter-first recogniser trained on more data (the
+options of ``python -m training.train_style``: K augmented copies of every song, N windows per
+song), leave-one-song-out in the same run, beside (a) and paired with it.
+
 Usage::
 
-    python benchmarks/style_recognition.py [--fallback best|rule]
+    python benchmarks/style_recognition.py [--fallback best|rule] [--augment K] [--windows N]
 """
 
 from __future__ import annotations
@@ -29,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import training.train_style as ts  # noqa: E402
-from mdot_live.audio.features import FeatureConfig  # noqa: E402
+import training.train_style as ts
+from mdot_live.audio.features import FeatureConfig
 
 STYLES = ts.STYLES
 
@@ -79,9 +83,17 @@ def paired(a_name: str, a: list[bool], b_name: str, b: list[bool], what: str = "
           f"{b_name} alone right {only_b}, sign test p = {sign_test(only_a, only_b):.2g}")
 
 
+def _cell(row: dict) -> str:
+    """A recogniser's first decision (and time) and its style after the revision, for the per-song table."""
+    f = row["first"]
+    return f"{f.style + (' [unsure]' if f.recognised == 'unsure' else ''):16s}{f.time_s:4.1f}  {row['final'].style:9s} "
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fallback", choices=("best", "rule"), default="best", help="the recognisers' fallback when unsure")
+    ap.add_argument("--augment", type=int, default=0, metavar="K", help="(e): K augmented copies of every song")
+    ap.add_argument("--windows", type=int, default=ts.N_WINDOWS, metavar="N", help="(e): N training windows per song")
     args = ap.parse_args(argv)
     ts.RECOGNISER_SETTINGS["fallback"] = args.fallback
     config = FeatureConfig()
@@ -90,13 +102,18 @@ def main(argv=None) -> int:
     examples = ts.build_examples(songs, config)
     new = ts.cross_validate(songs, examples, config, verbose=False, meter=meter)
     old = ts.cross_validate(songs, examples, config, verbose=False, kind="lda8")
+    more, more_name = None, f"more data (--augment {args.augment} --windows {args.windows})"
+    if args.augment or args.windows != ts.N_WINDOWS:
+        more_examples = ts.build_examples(songs, config, n_augment=args.augment, n_windows=args.windows)
+        print(f"{more_name}: {sum(len(e) for e in more_examples.values())} training windows "
+              f"(the shipped recogniser's: {sum(len(e) for e in examples.values())})")
+        more = ts.cross_validate(songs, more_examples, config, verbose=False, meter=meter)
     print(f"\n{'song':11s} {'style':8s} {'meter first (t s)':22s} {'revised':9s} {'before it (t s)':22s} "
-          f"{'revised':9s} {'rule':8s}")
-    for r, o in zip(new, old):
-        f, g, rule = r["first"], o["first"], r["rule"]
-        print(f"{r['song']:11s} {r['style']:8s} {f.style + (' [unsure]' if f.recognised == 'unsure' else ''):16s}"
-              f"{f.time_s:4.1f}  {r['final'].style:9s} {g.style + (' [unsure]' if g.recognised == 'unsure' else ''):16s}"
-              f"{g.time_s:4.1f}  {o['final'].style:9s} {rule[0] if rule else '-':8s}")
+          f"{'revised':9s} {'rule':8s}" + (f" {'more data (t s)':22s} {'revised':9s}" if more else ""))
+    for i, (r, o) in enumerate(zip(new, old)):
+        rule = r["rule"]
+        print(f"{r['song']:11s} {r['style']:8s} {_cell(r)}{_cell(o)}{rule[0] if rule else '-':8s}"
+              + (f" {_cell(more[i])}" if more else ""))
     truth = [r["style"] for r in new]
     n = len(truth)
     print(f"\nleave-one-song-out, {n} folds of one song; first decision by {ts.STYLE_DECIDE_BY_S:.0f} s of music:")
@@ -106,7 +123,10 @@ def main(argv=None) -> int:
     report("before it (lda8), after its one revision", truth, [r["final"].style for r in old])
     s_rule = report("today's rule (tracker's meter and tempo)", truth, [r["rule"][0] if r["rule"] else None for r in new])
     s_maj = report("always waltz (majority)", truth, ["waltz"] * n)
-    for name, rows in (("meter first", new), ("before it", old)):
+    if more:
+        s_more = report(f"{more_name}, first decision", truth, [r["first"].style for r in more])
+        report(f"{more_name}, after its one revision", truth, [r["final"].style for r in more])
+    for name, rows in [("meter first", new), ("before it", old)] + ([(more_name, more)] if more else []):
         t = np.array([r["first"].time_s for r in rows])
         cpu = sum(r["cpu_s"] for r in rows) / sum(r["audio_s"] for r in rows)
         print(f"{name}: decided at median {np.median(t):.1f} s, max {t.max():.1f} s; "
@@ -116,6 +136,9 @@ def main(argv=None) -> int:
     paired("meter first", s_new["meter"], "before it", s_old["meter"], "meter")
     paired("meter first", s_new["right"], "always waltz", s_maj["right"])
     paired("meter first", s_new["right"], "rule", s_rule["right"])
+    if more:
+        paired("more data", s_more["right"], "meter first", s_new["right"])
+        paired("more data", s_more["meter"], "meter first", s_new["meter"], "meter")
     return 0
 
 

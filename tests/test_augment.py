@@ -176,9 +176,9 @@ def test_bad_inputs_and_config_are_refused():
         AugmentConfig(bandpass_low_hz=(100.0, 9000.0))
 
 
-def test_the_beat_networks_augmented_copies_have_fixed_distinct_seeds():
-    """train_beat_net --augment K: copy k of an item always gets the same seed, and copies differ."""
-    from training.train_beat_net import augment_fingerprint, augment_seed
+def test_augmented_copies_have_fixed_distinct_seeds():
+    """train_beat_net / train_style --augment K: copy k of an item always gets the same seed, and copies differ."""
+    from training.augment import augment_fingerprint, augment_seed
 
     seeds = [augment_seed("blues.00000", k) for k in range(3)] + [augment_seed("DANCE_W_1", 0)]
     assert seeds == [augment_seed("blues.00000", k) for k in range(3)] + [augment_seed("DANCE_W_1", 0)]

@@ -161,3 +161,16 @@ def test_gtzan_clips_refuse_a_missing_folder_no_clips_and_a_clip_without_beats(t
     (tmp_path / "jazz.00001.flac").write_bytes(b"music")
     with pytest.raises(DataError, match=r"jazz\.00001\.flac: no beat annotation beside it \(jazz\.00001\.beats\)"):
         gtzan_clips(tmp_path)
+
+
+def test_an_augmented_copy_is_its_sources_song(tmp_path):
+    from training.folds import copy_item, source_item
+
+    a = _song(tmp_path / "DANCE_W_1", b"music a")
+    b = _song(tmp_path / "DANCE_W_2", b"music b")
+    a0, a1 = copy_item(a, 0), copy_item(a, 1)
+    assert source_item(a1) == a and source_item(a) == a and source_item("x@fxy") == "x@fxy"
+    assert audio_song_id(a0) == audio_song_id(a)
+    check_folds([[a, a0, a1], [b, copy_item(b, 0)]])
+    with pytest.raises(DataError, match="folds 0 and 1"):
+        check_folds([[a], [b, a1]])

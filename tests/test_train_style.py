@@ -46,3 +46,57 @@ def test_meter_stage_weights_reproduce_the_two_class_lda():
     z = (X - X.mean(0)) / (X.std(0) + 1e-6)
     assert z @ w + b == pytest.approx(((D - m) / sd) @ v + b0)
     assert np.mean((z @ w + b > 0) == (y == "waltz")) > 0.5
+
+
+def _filed(tmp_path, names=("A", "B", "C"), copies=2) -> dict:
+    """Examples as build_examples files them: each song's windows (2 of the original, then 2 of each copy),
+    items the song's audio file (its bytes stand for the recording) or a copy of it."""
+    from training.folds import copy_item
+
+    out = {}
+    for n in names:
+        audio = tmp_path / f"{n}.mp3"
+        audio.write_bytes(f"music {n}".encode())
+        items = [str(audio)] * 2 + [copy_item(audio, k) for k in range(copies) for _ in range(2)]
+        out[n] = [{"x": np.zeros((3, len(FEATURES))), "item": it} for it in items]
+    return out
+
+
+def test_a_songs_augmented_copies_never_train_a_fold_that_scores_it(tmp_path):
+    from mdot_live.core.errors import DataError
+
+    examples = _filed(tmp_path)
+    ts.check_split(examples, ["A"], ["B", "C"])  # each copy filed under its own song: fine
+    examples["B"].append(examples["A"][-1])  # a copy of A filed under B ...
+    with pytest.raises(DataError, match=r"A\.mp3@fx1.*folds 0 and 1|folds 0 and 1.*A\.mp3@fx1"):
+        ts.check_split(examples, ["A"], ["B", "C"])  # ... the outer fold scoring A refuses it
+    styles = {"A": "waltz", "B": "rumba", "C": "waltz"}
+    with pytest.raises(DataError, match="folds 0 and 1"):
+        ts.choose_meter_first(examples, styles, ["A", "B", "C"], meter=None)  # so does the inner CV
+    with pytest.raises(DataError, match="folds 0 and 1"):
+        ts.choose_hyper(examples, styles, ["A", "B", "C"])
+    songs = [ts.Song(n, styles[n], tmp_path / f"{n}.mp3", 0.0, 60.0) for n in "ABC"]
+    with pytest.raises(DataError, match="folds 0 and 1"):
+        ts.cross_validate(songs, examples, config=None, verbose=False, meter=None)
+
+
+def test_augmented_examples_are_filed_under_their_song_and_fixed_by_the_seed(tmp_path, monkeypatch):
+    import soundfile as sf
+
+    from mdot_live.audio.features import FeatureConfig
+    from mdot_live.audio.synth import synth_music
+
+    config = FeatureConfig()
+    music = synth_music(bpm=104.0, meter=4, duration_s=9.0, sr=config.sr, seed=3)
+    sf.write(tmp_path / "song.wav", music.y, config.sr)
+    song = ts.Song("DANCE_R_99", "rumba", tmp_path / "song.wav", 0.0, 9.0)
+    song.frames = ts.cached_frames(song.audio, 0.0, ts._loaded_s(song), config)
+    first = ts.build_examples([song], config, n_augment=2)[song.name]
+    assert [ex["item"] for ex in first] == [str(song.audio), f"{song.audio}@fx0", f"{song.audio}@fx1"]
+    monkeypatch.setenv("MDOT_CACHE", str(tmp_path / "fresh_cache"))  # recomputed, not read back
+    again = ts.build_examples([song], config, n_augment=2)[song.name]
+    for a, b in zip(first, again):
+        assert np.array_equal(a["x"], b["x"])  # bit for bit
+    x = [ex["x"] for ex in first]
+    assert not np.array_equal(x[0], x[1]) and not np.array_equal(x[1], x[2])  # the copies are new examples
+    assert np.array_equal(ts.copy_frames(song, config, 1), ts.copy_frames(song, config, 1))

@@ -25,13 +25,16 @@ changing one effect's probability does not change the others' draws.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from dataclasses import dataclass
 
 import numpy as np
 
 from mdot_live.core.errors import AudioError, ConfigError
 
-__all__ = ["EFFECTS", "AugmentConfig", "augment", "pink_noise", "room_impulse_response"]
+__all__ = ["EFFECTS", "AugmentConfig", "augment", "augment_fingerprint", "augment_seed", "pink_noise",
+           "room_impulse_response"]
 
 EFFECTS = ("tempo", "pitch", "reverb", "bandpass", "noise", "gain")
 """The effects in the order they are drawn and applied."""
@@ -89,6 +92,17 @@ class AugmentConfig:
         """Every probability 0 (the identity), with ``changes`` applied (e.g. ``p_gain=1.0``)."""
         base = cls(**{f"p_{e}": 0.0 for e in EFFECTS})
         return dataclasses.replace(base, **changes)
+
+
+def augment_seed(name: str, copy: int) -> int:
+    """Seed of augmented copy ``copy`` of item ``name`` (:func:`augment`): fixed by the two, distinct per copy."""
+    return int.from_bytes(hashlib.sha1(f"augment|{name}|{copy}".encode()).digest()[:8], "little")
+
+
+def augment_fingerprint(config: AugmentConfig | None = None) -> str:
+    """Short hash of an :class:`AugmentConfig` (default ``AugmentConfig()``), for cache keys."""
+    cfg = AugmentConfig() if config is None else config
+    return hashlib.sha1(json.dumps(dataclasses.asdict(cfg), sort_keys=True).encode()).hexdigest()[:12]
 
 
 def pink_noise(n: int, rng: np.random.Generator) -> np.ndarray:

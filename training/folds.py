@@ -4,7 +4,9 @@ A *song* is the music an item is danced or annotated to. Two Tang et al. folders
 recording, or a GTZAN clip copied under a second name, are one song, so by default an item's song is
 the SHA-1 of its audio file's bytes (:func:`audio_song_id`). An item is a path: a ``DANCE_<S>_<n>``
 folder (its ``audio.mp3``) or an audio file (a GTZAN ``.flac``). A caller with other items, or
-another notion of song, passes its own ``song_of``. :func:`gtzan_clips` lists the annotated GTZAN
+another notion of song, passes its own ``song_of``. An augmented copy of an item is named by
+:func:`copy_item` (``<item>@fx<k>``) and is its item's song, so :func:`check_folds` refuses a split
+with a copy on one side and its source on the other. :func:`gtzan_clips` lists the annotated GTZAN
 excerpts, each with its beats file and its fold of the beat networks' cross-validation.
 
 :func:`song_folds` deals whole songs into folds, deterministically for a seed, with balanced sizes and,
@@ -26,13 +28,15 @@ from mdot_live.core.errors import ConfigError, DataError
 from training.data.dataset import list_sequences, style_of
 
 __all__ = [
+    "GTZAN_FOLDS",
     "audio_of",
     "audio_song_id",
     "check_folds",
+    "copy_item",
     "file_sha1",
-    "GTZAN_FOLDS",
     "gtzan_clips",
     "song_folds",
+    "source_item",
     "style_label",
     "tang_items",
 ]
@@ -73,9 +77,25 @@ def audio_of(item: str | os.PathLike[str]) -> Path:
     return p
 
 
+COPY_TAG = "@fx"
+"""Marks an augmented copy: ``<item>@fx<k>`` is copy ``k`` of ``<item>`` (:func:`copy_item`)."""
+
+
+def copy_item(item: str | os.PathLike[str], k: int) -> str:
+    """The name of augmented copy ``k`` of ``item``; its song is the item's (:func:`audio_song_id`)."""
+    return f"{item}{COPY_TAG}{int(k)}"
+
+
+def source_item(item: str | os.PathLike[str]) -> str:
+    """The item an augmented copy was made from (:func:`copy_item`); any other item itself."""
+    head, tag, k = str(item).rpartition(COPY_TAG)
+    return head if tag and k.isdigit() else str(item)
+
+
 def audio_song_id(item: str | os.PathLike[str]) -> str:
-    """The default song of an item: the SHA-1 of its audio file's bytes (same music, same song)."""
-    return file_sha1(audio_of(item))
+    """The default song of an item: the SHA-1 of its audio file's bytes (same music, same song); an
+    augmented copy's is its source's (:func:`source_item`)."""
+    return file_sha1(audio_of(source_item(item)))
 
 
 def style_label(item: str | os.PathLike[str]) -> str:

@@ -25,7 +25,6 @@ About two minutes per network on one idle core (features are cached after the fi
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import sys
@@ -41,13 +40,19 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT / "traini
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from mdot_live.beats.activation import INPUT_RECIPES, whole_file_inputs  # noqa: E402
-from mdot_live.audio.features import FeatureConfig, extract_features, load_audio  # noqa: E402
+from mdot_live.audio.features import FeatureConfig, extract_features, load_audio
+from mdot_live.audio.synth import beat_grid, click_track, synth_music
+from mdot_live.beats.activation import INPUT_RECIPES, whole_file_inputs
 from mdot_live.beats.offline import offline_beats
-from mdot_live.core.paths import ASSET_DIR, cache_dir, shared_beat_dataset, shared_dance_dataset  # noqa: E402
-from mdot_live.audio.synth import beat_grid, click_track, synth_music  # noqa: E402
-from training.data.dataset import danced_span_s  # noqa: E402
-from training.folds import GTZAN_FOLDS, check_folds, gtzan_clips  # noqa: E402
+from mdot_live.core.paths import (
+    ASSET_DIR,
+    cache_dir,
+    shared_beat_dataset,
+    shared_dance_dataset,
+)
+from training.augment import augment_fingerprint, augment_seed
+from training.data.dataset import danced_span_s
+from training.folds import GTZAN_FOLDS, check_folds, gtzan_clips
 
 N_FOLDS = GTZAN_FOLDS
 
@@ -85,19 +90,6 @@ def _speed(y: np.ndarray, speed: float, sr: int) -> np.ndarray:
 
 
 DANCE_SPEEDS = (0.8, 0.9, 1.1, 1.2)  # speed-changed copies of the trained-on dance songs (--dance-speeds)
-
-
-def augment_seed(name: str, copy: int) -> int:
-    """Seed of augmented copy ``copy`` of item ``name`` (:func:`training.augment.augment`): fixed by the two."""
-    return int.from_bytes(hashlib.sha1(f"augment|{name}|{copy}".encode()).digest()[:8], "little")
-
-
-def augment_fingerprint(config=None) -> str:
-    """Short hash of an :class:`~training.augment.AugmentConfig` (default ``AugmentConfig()``), for cache keys."""
-    from training.augment import AugmentConfig
-
-    cfg = AugmentConfig() if config is None else config
-    return hashlib.sha1(json.dumps(dataclasses.asdict(cfg), sort_keys=True).encode()).hexdigest()[:12]
 
 
 def prepare(config: FeatureConfig, *, n_synth: int = 60, dance_speeds: tuple[float, ...] = (),
@@ -239,8 +231,8 @@ def fix_dance_beat_levels(items: list[dict], config: FeatureConfig, *, verbose: 
     span ``span_s`` (seconds), as preparation does. A song tracked at another ratio (e.g. 3:4) is
     marked ``source = "dance_off_level"`` and not trained on. Changes the items in place.
     """
-    from training.data.dataset import style_of
     from mdot_live.beats.level import fix_beat_level
+    from training.data.dataset import style_of
 
     span = {it["name"]: it["span_s"] for it in items}
     ibi = {}

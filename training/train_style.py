@@ -1,11 +1,22 @@
 """Train the live style recogniser (``mdot_live/assets/style_recogniser.npz``) with song-level cross-validation.
 
-``python -m training.train_style [--out PATH] [--no-write] [--no-cv] [--quiet]``
+``python -m training.train_style [--out PATH] [--no-write] [--no-cv] [--quiet] [--augment K] [--windows N]``
 
 Data: the dance songs of ``../shared/dance_dataset`` that have audio (one folder = one song; style
 from the folder name), listened to from the start of their danced span, as a live performance
-would. Each song gives training windows of 8 s starting 0, 10, 20, ... s into its danced span (a
+would. Each song gives training windows of 8 s starting 0, 10, 20, 30, 40 s into its danced span (a
 fresh tracker each), with the recogniser's features read at 4, 6 and 8 s of each window.
+
+More training data (both off by default, which builds the model as before them): ``--windows N`` takes
+N windows 10 s apart (while they fit in the span's first 100 s, the frames loaded); ``--augment K``
+adds K augmented copies of every song (:data:`STYLE_AUGMENT` of :func:`training.augment.augment`:
+pitch, reverb, laptop-microphone band-pass, noise, gain, no tempo change; seeded by
+:func:`training.augment.augment_seed` of song and copy, frames cached), each giving the same
+windows. A copy belongs to its song (:func:`training.folds.copy_item`): its windows are filed under
+the song, weigh with it as one song in the style means, and are never scored; :func:`check_split`
+refuses any split, outer or inner, that puts a song's copies on the other side of it. Tried with
+``--augment 4 --windows 10`` (18 Dec 2026): the same 35/39 songs right, not shipped
+(docs/experiments.md, "Style recogniser with more training data").
 
 Meter score (fixed before any dance song is used): a two-class shrinkage LDA over the
 :data:`~mdot_live.beats.meter.METER_FEATURES`, fitted on ``../shared/beat_dataset/gtzan_dev``: the
@@ -62,13 +73,19 @@ from mdot_live.beats.style_recogniser import (
 )
 from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset, shared_dance_dataset
-from training.folds import check_folds, gtzan_clips
+from training.augment import AugmentConfig, augment, augment_fingerprint, augment_seed
+from training.folds import check_folds, copy_item, gtzan_clips
 
 STYLES = ("waltz", "tango", "cha-cha", "rumba")
 METER = {"waltz": 3, "tango": 4, "cha-cha": 4, "rumba": 4}
 #: centre of each style's competition tempo (WDSF), beats per minute: the prior of the tempo feature.
 WDSF_BPM = {"waltz": 29 * 3, "tango": 32 * 4, "cha-cha": 31 * 4, "rumba": 26 * 4}
-WINDOW_STARTS_S = (0.0, 10.0, 20.0, 30.0, 40.0)
+WINDOW_STEP_S = 10.0  # training windows start 0, 10, 20, ... s into the danced span
+N_WINDOWS = 5  # of them per song by default (0-40 s)
+#: the copies' effects (--augment): AugmentConfig's defaults without the tempo change. A stretch moves
+#: the tempo feature, which alone separates the 4/4 styles and carries their WDSF priors: cha-cha
+#: (124 BPM) and tango (128) are 3 % apart, so even a 3 % stretch would make a cha-cha a tango's tempo.
+STYLE_AUGMENT = AugmentConfig(p_tempo=0.0)
 SNAPSHOTS_S = (4.0, 6.0, 8.0)
 LISTEN_S = 60.0  # of each song's danced span run through the live recogniser when scoring
 KAPPAS = (0.5, 2.0, 8.0)
@@ -109,24 +126,35 @@ def dance_songs(root: Path | None = None) -> list[Song]:
     return out
 
 
-def cached_frames(audio: Path, start_s: float, duration_s: float | None, config: FeatureConfig) -> np.ndarray:
-    """Feature frames of ``audio`` from ``start_s`` (cached under ``cache_dir('style')``, never beside the data)."""
+def cached_frames(audio: Path, start_s: float, duration_s: float | None, config: FeatureConfig, *,
+                  seed: int | None = None, augment_config: AugmentConfig = STYLE_AUGMENT) -> np.ndarray:
+    """Feature frames of ``audio`` from ``start_s`` (cached under ``cache_dir('style')``, never beside the data);
+    with ``seed``, of the excerpt's :func:`~training.augment.augment` copy of that seed and ``augment_config``."""
     st = audio.stat()
-    key = json.dumps([str(audio.resolve()), st.st_size, int(st.st_mtime), start_s, duration_s,
-                      config.to_dict()], sort_keys=True)
+    parts = [str(audio.resolve()), st.st_size, int(st.st_mtime), start_s, duration_s, config.to_dict()]
+    if seed is not None:
+        parts += ["augment", int(seed), augment_fingerprint(augment_config)]
+    key = json.dumps(parts, sort_keys=True)
     f = cache_dir("style") / f"{hashlib.sha1(key.encode()).hexdigest()[:16]}.npy"
     if f.is_file():
         return np.load(f)
     y = load_audio(audio, sr=config.sr, offset_s=start_s, duration_s=duration_s)
+    if seed is not None:
+        y = augment(y, config.sr, seed=seed, config=augment_config)[0]
     frames, _ = extract_features(y=y, sr=config.sr, config=config)
     np.save(f, frames)
     return frames
 
 
+def _loaded_s(song: Song) -> float:
+    """Seconds of a song's danced span whose frames are loaded (and augmented)."""
+    return min(song.end_s - song.start_s, LISTEN_S + 40.0)
+
+
 def load_songs(config: FeatureConfig, verbose: bool = True) -> list[Song]:
     songs = dance_songs()
     for s in songs:
-        s.frames = cached_frames(s.audio, s.start_s, min(s.end_s - s.start_s, LISTEN_S + 40.0), config)
+        s.frames = cached_frames(s.audio, s.start_s, _loaded_s(s), config)
     if verbose:
         counts = {st: sum(s.style == st for s in songs) for st in STYLES}
         print(f"{len(songs)} dance songs with audio: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
@@ -203,9 +231,9 @@ def window_trace(frames: np.ndarray, config: FeatureConfig, snapshots_s=SNAPSHOT
     """
     tracker = OnlineBeatTracker(config)
     fps = config.fps
-    window = int(round(WINDOW_S * fps))
+    window = round(WINDOW_S * fps)
     xs, rule, events, meter8 = [], None, 0, None
-    want = [int(round(t * fps)) for t in snapshots_s]
+    want = [round(t * fps) for t in snapshots_s]
     n = 0
     for i in range(0, len(frames), STEP_FRAMES):
         chunk = frames[i:i + STEP_FRAMES]
@@ -230,16 +258,53 @@ def window_trace(frames: np.ndarray, config: FeatureConfig, snapshots_s=SNAPSHOT
     return {"x": np.array(xs), "rule": rule, "meter8": meter8}
 
 
-def song_examples(song: Song, config: FeatureConfig) -> list[dict]:
-    """The training windows of one song (never split across folds)."""
+def song_examples(song: Song, config: FeatureConfig, *, n_windows: int = N_WINDOWS,
+                  frames: np.ndarray | None = None, item: str | None = None) -> list[dict]:
+    """The training windows of one song (never split across folds), each with its ``item``: of the song's
+    frames and audio by default, or of a copy's ``frames`` named ``item``."""
+    frames = song.frames if frames is None else frames
+    item = str(song.audio) if item is None else item
     out = []
     span = song.end_s - song.start_s
     fps = config.fps
-    for w in WINDOW_STARTS_S:
-        if w + 8.0 > span or int((w + 8.0) * fps) > len(song.frames):
+    for w in (WINDOW_STEP_S * i for i in range(n_windows)):
+        if w + 8.0 > span or int((w + 8.0) * fps) > len(frames):
             break
-        out.append(window_trace(song.frames[int(w * fps):int((w + 8.0) * fps) + 50], config))
+        out.append({**window_trace(frames[int(w * fps):int((w + 8.0) * fps) + 50], config), "item": item})
     return out
+
+
+def copy_frames(song: Song, config: FeatureConfig, k: int) -> np.ndarray:
+    """Feature frames of augmented copy ``k`` of a song's loaded span (:data:`STYLE_AUGMENT`, cached)."""
+    return cached_frames(song.audio, song.start_s, _loaded_s(song), config, seed=augment_seed(song.name, k))
+
+
+def build_examples(songs: list[Song], config: FeatureConfig, *, n_augment: int = 0,
+                   n_windows: int = N_WINDOWS) -> dict[str, list[dict]]:
+    """Song name -> its training windows: the original's first (window 0 is the one inner CV scores), then
+    those of its ``n_augment`` copies (:func:`copy_frames`, items :func:`training.folds.copy_item`)."""
+    out = {}
+    for s in songs:
+        ex = song_examples(s, config, n_windows=n_windows)
+        for k in range(n_augment):
+            ex += song_examples(s, config, n_windows=n_windows, frames=copy_frames(s, config, k),
+                                item=copy_item(s.audio, k))
+        out[s.name] = ex
+    return out
+
+
+def check_split(examples: dict[str, list[dict]], scored: list[str], train: list[str]) -> None:
+    """Refuse (``DataError``) a split whose training windows hold one of a scored song, or of a copy of it,
+    under whatever song they are filed (:func:`training.folds.check_folds` on the windows' items)."""
+    def items(names):
+        return sorted({ex["item"] for n in names for ex in examples[n]})
+    check_folds([items(scored), items(train)])
+
+
+def _check_loso(examples: dict[str, list[dict]], names: list[str]) -> None:
+    """:func:`check_split` for every leave-one-song-out split of ``names`` (an inner CV's)."""
+    for held in names:
+        check_split(examples, [held], [n for n in names if n != held])
 
 
 # --------------------------------------------------------------------------- the model
@@ -403,6 +468,7 @@ def _balanced(hits: dict, nll: dict) -> tuple[float, float]:
 
 def choose_hyper(examples, styles, names) -> tuple[float, float, float]:
     """Kind "lda8": (kappa, shrink, inner accuracy) by leave-one-song-out CV over ``names`` only (8 s of window 0)."""
+    _check_loso(examples, names)
     best = None
     for kappa in KAPPAS:
         for shrink in SHRINKS:
@@ -424,6 +490,7 @@ def choose_meter_first(examples, styles, names, meter: MeterScore) -> tuple[Choi
     """Each stage's choice by leave-one-song-out CV over ``names`` only (8 s of window 0, balanced accuracy
     then log loss): stage 1 over all songs (3/4 or not), stage 2 over the 4/4 songs. Returns (choice,
     stage-1 inner balanced accuracy, stage-2 inner balanced accuracy)."""
+    _check_loso(examples, names)
     X, y, g = _design(examples, styles, names)
     x8 = {n: examples[n][0]["x"][-1] for n in names}
     best1 = None
@@ -526,10 +593,9 @@ def cross_validate(songs: list[Song], examples: dict, config: FeatureConfig, ver
     styles = {s.name: s.style for s in songs}
     names = [s.name for s in songs]
     rows = []
-    audio = {o.name: str(o.audio) for o in songs}
     for s in songs:
         rest = [n for n in names if n != s.name]
-        check_folds([[audio[s.name]], [audio[n] for n in rest]])  # the same recording never on both sides
+        check_split(examples, [s.name], rest)  # the same recording, or a copy of it, never on both sides
         if kind == "lda8":
             kappa, shrink, inner = choose_hyper(examples, styles, rest)
             model, how = fit_lda(*_design(examples, styles, rest), kappa=kappa, shrink=shrink), \
@@ -550,23 +616,22 @@ def cross_validate(songs: list[Song], examples: dict, config: FeatureConfig, ver
     return rows
 
 
-def build_examples(songs, config) -> dict:
-    return {s.name: song_examples(s, config) for s in songs}
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training.train_style", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_STYLE_MODEL)
     ap.add_argument("--no-write", action="store_true", help="cross-validate only")
     ap.add_argument("--no-cv", action="store_true", help="train the shipped model only")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--augment", type=int, default=0, metavar="K", help="add K augmented copies of every song")
+    ap.add_argument("--windows", type=int, default=N_WINDOWS, metavar="N",
+                    help=f"training windows per song, {WINDOW_STEP_S:g} s apart (default {N_WINDOWS})")
     args = ap.parse_args(argv)
     config = FeatureConfig()
     meter = gtzan_meter_score(config)
     if meter is None:
         raise SystemExit("no GTZAN excerpts with bar positions (../shared/beat_dataset/gtzan_dev or $MDOT_BEAT_DATA)")
     songs = load_songs(config)
-    examples = build_examples(songs, config)
+    examples = build_examples(songs, config, n_augment=args.augment, n_windows=args.windows)
     print(f"features: {', '.join(FEATURES)}; {sum(len(e) for e in examples.values())} windows of 8 s, "
           f"read at {', '.join(f'{t:g}' for t in SNAPSHOTS_S)} s")
     if not args.no_cv:
