@@ -15,8 +15,10 @@ Sets of dances (``--sets``, all three by default; ``none`` with ``--push`` runs 
 Every dance goes through retarget -> DynamixelDriver -> dynamixel-sdk -> in-process virtual bus
 -> pybullet, free-standing unless ``--fixed-base`` (which ``full`` mode needs), in ``--jobs``
 worker processes. Prints a line per dance, then per mode and set: dances, minutes, falls,
-self-collisions, limit/velocity violations, bus errors, time-weighted direction errors, the step
-F-measure pooled over dances and the robot/human lift-off ratio, as JSON and a markdown table.
+self-collisions, limit/velocity violations, bus errors, time-weighted direction errors (the issue's
+pelvis-frame ones, the legs as seen, and the upright-torso floor under the first:
+:func:`robot.retarget.leg_errors_seen_deg`), the step F-measure pooled over dances and the
+robot/human lift-off ratio, as JSON and a markdown table.
 
 ``--push``: per push dance and mode (``--push-modes``), the largest horizontal impulse on the torso,
 forward and sideways, survived at all ``--push-trials`` seeded push times (bisection, see
@@ -173,17 +175,22 @@ def pooled_steps(reports: list[dict]) -> dict | None:
             "reference": n_ref, "estimate": n_est, "ratio": n_est / n_ref if n_ref else None}
 
 
+def _time_weighted(rs: list[dict], key: str) -> dict[str, float | None]:
+    """Per entry of the reports' ``key`` dict (e.g. a segment's error): the mean of the per-dance
+    means weighted by each dance's seconds, over the reports that have it."""
+    out = {}
+    for k in sorted({k for r in rs for k in r.get(key, {})}):
+        have = [r for r in rs if k in r.get(key, {})]
+        w = sum(r["seconds"] for r in have)
+        out[k] = sum(r[key][k] * r["seconds"] for r in have) / w if w else None
+    return out
+
+
 def _stats(rs: list[dict]) -> dict:
     seconds = sum(r["seconds"] for r in rs)
     minutes = seconds / 60.0
     falls = sum(r["falls"] for r in rs)
     collisions = sum(r["self_collisions"] for r in rs)
-    segments = sorted({k for r in rs for k in r.get("direction_error_deg", {})})
-    direction = {}
-    for k in segments:                       # time-weighted mean of the per-dance means
-        have = [r for r in rs if k in r.get("direction_error_deg", {})]
-        w = sum(r["seconds"] for r in have)
-        direction[k] = sum(r["direction_error_deg"][k] * r["seconds"] for r in have) / w if w else None
     sq = sum(r["tracking_rms_deg"] ** 2 * r["seconds"] for r in rs) / seconds if seconds else math.nan
     return {
         "dances": len(rs), "minutes": round(minutes, 2),
@@ -195,7 +202,9 @@ def _stats(rs: list[dict]) -> dict:
         "limit_violations": sum(r["limit_violations"] for r in rs),
         "velocity_violations": sum(r["velocity_violations"] for r in rs),
         "bus_errors": sum(r["bus_errors"] for r in rs),
-        "direction_error_deg": direction,
+        "direction_error_deg": _time_weighted(rs, "direction_error_deg"),
+        "leg_error_seen_deg": _time_weighted(rs, "leg_error_seen_deg"),
+        "leg_floor_upright_deg": _time_weighted(rs, "leg_floor_upright_deg"),
         "steps": pooled_steps(rs),
     }
 
@@ -220,20 +229,23 @@ def _num(x, fmt: str = ".1f") -> str:
 
 def markdown_table(summary: dict) -> str:
     """The summary (:func:`summarise`) as a markdown table, a row per mode and set."""
-    rows = ["| mode | set | dances | minutes | falls (per min) | dances with a fall | self-collisions | "
-            "limit / velocity violations | bus errors | direction error thigh / shank (deg) | "
-            "step F (P / R) | robot / human lift-offs |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [("| mode | set | dances | minutes | falls (per min) | dances with a fall | self-collisions | "
+             "limit / velocity violations | bus errors | direction error thigh / shank (deg) | "
+             "as seen | upright-torso floor | step F (P / R) | robot / human lift-offs |"),
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for mode, sets in summary.items():
         for name, s in sets.items():
             d, st = s["direction_error_deg"], s["steps"]
+            seen, floor = s.get("leg_error_seen_deg", {}), s.get("leg_floor_upright_deg", {})
             steps = "-" if st is None else f"{st['f']:.2f} ({st['precision']:.2f} / {st['recall']:.2f})"
             ratio = "-" if st is None else f"{st['estimate']} / {st['reference']} ({_num(st['ratio'], '.2f')})"
             label = f"**{name}**" if name == "all" else name
             rows.append(f"| {mode} | {label} | {s['dances']} | {s['minutes']:.1f} | {s['falls']} "
                         f"({_num(s['falls_per_min'], '.2f')}) | {s['dances_with_a_fall']} | {s['self_collisions']} | "
                         f"{s['limit_violations']} / {s['velocity_violations']} | {s['bus_errors']} | "
-                        f"{_num(d.get('thigh'))} / {_num(d.get('shank'))} | {steps} | {ratio} |")
+                        f"{_num(d.get('thigh'))} / {_num(d.get('shank'))} | "
+                        f"{_num(seen.get('thigh'))} / {_num(seen.get('shank'))} | "
+                        f"{_num(floor.get('thigh'))} / {_num(floor.get('shank'))} | {steps} | {ratio} |")
     return "\n".join(rows)
 
 

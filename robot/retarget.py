@@ -155,8 +155,7 @@ class Retargeter:
         return np.einsum("ij,kj->ki", C, pos), np.einsum("ij,kjl,ml->kim", C, glob, C)
 
     def _heading(self, g: np.ndarray) -> np.ndarray:
-        fwd = g[J["pelvis"]] @ np.array([1.0, 0.0, 0.0])
-        return rot_z(math.atan2(fwd[1], fwd[0]))
+        return _heading_frame(g[J["pelvis"]])
 
     def human_angles(self, rotations: np.ndarray) -> dict[str, float]:
         """Unfiltered, unclamped joint angles (rad) for one SMPL pose ``(24, 3, 3)``."""
@@ -371,4 +370,44 @@ def direction_errors_deg(retargeter: Retargeter, rotations: np.ndarray, angles_r
             h = parent.T @ g[J[f"{s}_{smpl}"]] @ retargeter._cal[f"{side}_{smpl}"] @ DOWN
             r = frames[f"{side}_{link}"][1] @ DOWN
             out[seg].append(math.degrees(math.acos(max(-1.0, min(1.0, float(h @ r))))))
+    return {k: float(np.mean(v)) for k, v in out.items()}
+
+
+def _heading_frame(rot: np.ndarray) -> np.ndarray:
+    """The yaw-only frame of a body orientation (z up, x along its forward axis on the floor)."""
+    fwd = rot @ np.array([1.0, 0.0, 0.0])
+    return rot_z(math.atan2(fwd[1], fwd[0]))
+
+
+def leg_errors_seen_deg(retargeter: Retargeter, rotations: np.ndarray, angles_rad: np.ndarray,
+                        torso_rot: np.ndarray) -> dict[str, float]:
+    """Thigh and shank direction errors (deg) as an onlooker sees them, and the floor under
+    :func:`direction_errors_deg`'s leg errors for a robot whose torso stays upright.
+
+    ``thigh``/``shank``: each body's legs in its own heading frame (gravity up, x its forward
+    direction on the floor): the human's pelvis heading, the robot's torso heading from
+    ``torso_rot`` (torso to world, e.g. measured in the simulator), legs from ``angles_rad``
+    (profile order). ``upright_thigh``/``upright_shank``: the pelvis-frame error that a robot
+    with an upright torso and legs exactly as the dancer's are seen would still have. The
+    dancer's pelvis pitches (13-20 degrees forward in the dataset, while the chest leans back)
+    where the robot's one-piece torso has no joint, so a pelvis-frame leg error below it needs
+    the robot's torso pitched like the dancer's pelvis. Means over both sides.
+    """
+    _, g = retargeter._segments(rotations)
+    frames = retargeter.kin.forward(dict(zip(retargeter.profile.joint_names, map(float, angles_rad))))
+    torso_rot = np.asarray(torso_rot, float)
+    pelvis = g[J["pelvis"]]
+    human_h, robot_h = _heading_frame(pelvis), _heading_frame(torso_rot)
+    out: dict[str, list[float]] = {"thigh": [], "shank": [], "upright_thigh": [], "upright_shank": []}
+
+    def angle(a: np.ndarray, b: np.ndarray) -> float:
+        return math.degrees(math.acos(max(-1.0, min(1.0, float(a @ b)))))
+
+    for side in "lr":
+        s = SIDES[side]
+        for seg, smpl in (("thigh", "hip"), ("shank", "knee")):
+            w = g[J[f"{s}_{smpl}"]] @ retargeter._cal[f"{side}_{smpl}"] @ DOWN
+            r = robot_h.T @ torso_rot @ frames[f"{side}_{seg}"][1] @ DOWN
+            out[seg].append(angle(human_h.T @ w, r))
+            out[f"upright_{seg}"].append(angle(pelvis.T @ w, human_h.T @ w))
     return {k: float(np.mean(v)) for k, v in out.items()}

@@ -159,6 +159,7 @@ def play(dance: str | Path | Motion, *, profile="op3", mode: str = DEFAULT_MODE,
         clamped = {"limit": sink.retargeter.out_of_limits, "velocity": counters.clamped_velocity,
                    "non_finite": sink.retargeter.non_finite}
     rows = sink.trace.arrays()
+    seen = _leg_errors_seen(sink.retargeter, rows, fidelity_every)
     lift_offs = {side: lift_offs_s(rows["time_s"], rows["foot_contact"][:, i])
                  for i, side in enumerate(("left", "right"))}
     minutes = seconds / 60.0
@@ -178,11 +179,28 @@ def play(dance: str | Path | Motion, *, profile="op3", mode: str = DEFAULT_MODE,
         "velocity_violations": m.velocity_violations,
         "bus_errors": bus_errors,
         "direction_error_deg": {k: float(np.mean(v)) for k, v in fid.items()},
+        "leg_error_seen_deg": {k: v for k, v in seen.items() if not k.startswith("upright")},
+        "leg_floor_upright_deg": {k[len("upright_"):]: v for k, v in seen.items() if k.startswith("upright")},
         "balance_scale_mean": float(np.mean(scales)) if scales else math.nan,
         "robot_lift_offs_s": lift_offs,
         "clamped": clamped,
         **_dance_report(sink.retargeter, poses, root, rate, lift_offs),
     }
+
+
+def _leg_errors_seen(retargeter, rows: dict, every: int) -> dict[str, float]:
+    """:func:`robot.retarget.leg_errors_seen_deg` on every ``every``-th tick of the trace (the
+    measured torso orientation and joint angles), averaged; empty when ``every`` is 0."""
+    from robot.retarget import leg_errors_seen_deg
+    from sim.imu import rotation_from_quat_xyzw
+
+    out: dict[str, list[float]] = {}
+    for k in range(0, len(rows["time_s"]), every) if every else ():
+        e = leg_errors_seen_deg(retargeter, rows["smpl_rotations"][k], rows["measured_rad"][k],
+                                rotation_from_quat_xyzw(rows["torso_quat_xyzw"][k]))
+        for name, v in e.items():
+            out.setdefault(name, []).append(v)
+    return {k: float(np.mean(v)) for k, v in out.items()}
 
 
 def _dance_report(retargeter, poses: np.ndarray, root: np.ndarray, rate: float, robot_lift_offs: dict) -> dict:

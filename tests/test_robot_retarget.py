@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from mdot_live.core import rotations as R
-from robot.kinematics import RobotKinematics, leg_ik, rot_x, rot_y
+from robot.kinematics import RobotKinematics, leg_ik, rot_x, rot_y, rot_z
 from robot.profile import load_profile
-from robot.retarget import BASE_KNEE_RAD, Retargeter, direction_errors_deg
+from robot.retarget import BASE_KNEE_RAD, Retargeter, direction_errors_deg, leg_errors_seen_deg
 
 OP3 = load_profile("op3")
 AX = load_profile("bioloid_ax12")
@@ -116,6 +116,27 @@ def test_retarget_smooths_and_holds_and_leaves_the_clip_to_the_driver():
 def test_unknown_mode_is_refused():
     with pytest.raises(ValueError, match="dance, stable, upper, full"):
         Retargeter(OP3, "dance-wildly")
+
+
+def test_legs_as_seen_and_the_upright_floor_follow_the_pelvis_pitch():
+    """A dancer whose pelvis pitches forward while the legs stay where they are (hips turned
+    back): the legs as seen do not change, but an upright robot's pelvis-frame error cannot drop
+    below the pitch; a robot torso pitched forward is seen with its legs pitched."""
+    rt = Retargeter(OP3, "full")
+    zero = np.zeros(len(OP3.joint_names))
+    pitch = math.radians(12.0)
+    rest, tilted = _pose(), _pose(pelvis=[pitch, 0, 0], left_hip=[-pitch, 0, 0], right_hip=[-pitch, 0, 0])
+    upright = leg_errors_seen_deg(rt, rest, zero, np.eye(3))
+    pitched_dancer = leg_errors_seen_deg(rt, tilted, zero, np.eye(3))
+    assert upright["upright_thigh"] == pytest.approx(0.0, abs=1e-6)
+    assert pitched_dancer["upright_thigh"] == pytest.approx(12.0, abs=0.5)
+    assert pitched_dancer["thigh"] == pytest.approx(upright["thigh"], abs=1e-6)
+    # the robot's heading does not matter, its torso's pitch does
+    turned = leg_errors_seen_deg(rt, rest, zero, rot_z(1.0))
+    assert turned["thigh"] == pytest.approx(upright["thigh"], abs=1e-6)
+    leaning = [leg_errors_seen_deg(rt, rest, zero, rot_y(p)) for p in (pitch, -pitch)]
+    for seg in ("thigh", "shank"):
+        assert max(e[seg] for e in leaning) > upright[seg] + 6.0
 
 
 def test_direction_errors_are_small_for_reachable_poses():

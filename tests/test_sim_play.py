@@ -28,6 +28,7 @@ def test_stable_mode_dance_is_tracked_without_falls_or_collisions():
     assert r["limit_violations"] == 0 and r["velocity_violations"] == 0 and r["bus_errors"] == 0
     assert r["tracking_rms_deg"] < 3.0
     assert set(r["direction_error_deg"]) == {"upper_arm", "forearm", "thigh", "shank"}
+    assert set(r["leg_error_seen_deg"]) == set(r["leg_floor_upright_deg"]) == {"thigh", "shank"}
 
 
 def test_bioloid_profile_plays():
