@@ -14,9 +14,8 @@ Honesty:
   spread between training runs). ``--tags`` names the recipes in the ensemble (file-name tags,
   "" for ``beat_net_seed{S}``); ``--compare-tags`` also scores each recipe's networks alone, on
   GTZAN (fold networks) and on the dance songs (full-data networks), in the same run.
-- ``--tune`` chooses the filter settings (coordinate search over a small grid, mean F) on one
-  fold's excerpts and scores the other fold's with them ("cross-validated settings"); it also
-  reports the choice on all 40 excerpts, which is in-sample.
+- The filter settings are cross-validated by ``benchmarks/filter_cv.py`` (a grid written down
+  before the run, chosen on one fold and scored on the other, madmom in the same run).
 - ``--candidate JSON`` adds rows with other filter settings (a pre-registered candidate default) on
   every set, scored with the same activations in the same run.
 - ``--cross`` feeds madmom's activation (100 fps, max of the two frames ending in each of ours) to
@@ -36,7 +35,7 @@ Honesty:
 Usage::
 
     python benchmarks/beat_tracker.py [--limit N] [--skip-madmom] [--dance N] [--test-split]
-                                      [--singles] [--tune] [--fold-dir DIR] [--seeds 0 1 2 3]
+                                      [--singles] [--fold-dir DIR] [--seeds 0 1 2 3]
                                       [--tags "" flux] [--compare-tags]
                                       [--no-gtzan] [--candidate JSON] [--cross] [--lead N]
                                       [--levels] [--style-prior]
@@ -68,18 +67,6 @@ from training.data.dataset import danced_span_s  # noqa: E402
 from training.train_beat_net import FOLD_NET_DIR
 
 WINDOW_S = 0.07
-
-# Filter settings searched by --tune (one at a time, two passes), starting from the tracker's defaults.
-# min_peak 0 is left out: it switches the "no beat" state off (white noise then gives beats).
-GRID = {
-    "observation_lambda": [8, 12, 16, 24],
-    "transition_lambda": [30.0, 60.0, 100.0, 200.0],
-    "jump_probability": [1e-6, 1e-5, 1e-4],
-    "tempo_prior_bpm": [None, 100.0, 120.0],
-    "min_peak": [0.03, 0.05, 0.1],
-    "lead_frames": [0, 1, 2],
-}
-
 
 def score(reference_s: np.ndarray, act_s: np.ndarray, emitted_s: np.ndarray | None) -> dict:
     """mir_eval scores of beats acted on at ``act_s``, and the emission delay of matched beats."""
@@ -235,35 +222,6 @@ def _tag_name(tag: str) -> str:
     return tag or "base"
 
 
-def _key(settings: dict) -> str:
-    return json.dumps(settings, sort_keys=True)
-
-
-def tune(clips: list[dict], config: FeatureConfig, start: dict, cache: dict) -> dict:
-    """Coordinate search over :data:`GRID` (two passes) maximising the mean F of ``clips``."""
-
-    def mean_f(settings: dict) -> float:
-        fs = []
-        for c in clips:
-            k = (c["name"], _key(settings))
-            if k not in cache:
-                events, _ = track(c["frames"], c["mean_act"], config, settings)
-                cache[k] = score_events(c["ref"], events)["F"]
-            fs.append(cache[k])
-        return float(np.mean(fs))
-
-    best = dict(start)
-    best_f = mean_f(best)
-    for _ in range(2):
-        for name, values in GRID.items():
-            for v in values:
-                trial = {**best, name: v}
-                f = mean_f(trial)
-                if f > best_f + 1e-9:
-                    best, best_f = trial, f
-    return best
-
-
 def dance_items(config: FeatureConfig) -> dict[str, dict]:
     """Dance songs with their level-fixed offline beats, as the beat networks' training sees them."""
     from training.train_beat_net import prepare
@@ -373,26 +331,6 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
         singles = [np.mean([x["F"] for x in rows[f"  single net, {_tag_name(t)} seed {s}"]]) for t, s in nets]
         print(f"single nets: F mean {np.mean(singles):.3f}, sd {np.std(singles, ddof=1) if K > 1 else 0:.3f}, "
               f"range {min(singles):.3f}-{max(singles):.3f}", flush=True)
-
-    if args.tune:
-        cache: dict = {}
-        chosen = {}
-        for f in sorted(set(folds.values())):
-            chosen[f] = tune([c for c in clips if c["fold"] == f], config, default, cache)
-            print(f"settings chosen on fold {f}: {chosen[f]}", flush=True)
-        chosen_all = tune(clips, config, default, cache)
-        print(f"settings chosen on all excerpts (in-sample): {chosen_all}", flush=True)
-        name = f"ours, ensemble of {K}, settings from the other fold"
-        name_all = f"ours, ensemble of {K}, settings tuned on all (in-sample)"
-        rows[name], cpu[name], rows[name_all], cpu[name_all] = [], 0.0, [], 0.0
-        for c in clips:
-            other = [f for f in chosen if f != c["fold"]][0]
-            events, t = track(c["frames"], c["mean_act"], config, chosen[other])
-            rows[name].append(score_events(c["ref"], events))
-            cpu[name] += c["t_front"] + t
-            events, t = track(c["frames"], c["mean_act"], config, chosen_all)
-            rows[name_all].append(score_events(c["ref"], events))
-            cpu[name_all] += c["t_front"] + t
 
     others = [] if args.skip_madmom else ["madmom online"]
     for n in others + ["librosa offline"]:
@@ -578,7 +516,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compare-tags", action="store_true",
                         help="also score each recipe's networks alone (GTZAN and dance songs)")
     parser.add_argument("--singles", action="store_true", help="also score each fold network alone")
-    parser.add_argument("--tune", action="store_true", help="cross-validate the filter settings across the folds")
     parser.add_argument("--candidate", type=json.loads, default=None,
                         help='other filter settings to score beside the shipped ones, as JSON (e.g. \'{"min_peak": 0.1}\')')
     parser.add_argument("--cross", action="store_true",

@@ -40,6 +40,10 @@ Protocol (written down before the first run):
   ``beat_tracker.py``), and each fold's choice. The same again with every setting announcing beats
   ``--lead`` frames ahead (default: the live path's lead, 8 frames), the choice made at that lead.
   Also, for reference only, the best setting chosen on all 40 excerpts (in-sample, optimistic).
+- ``--madmom`` (added after the first run, protocol unchanged): madmom's online tracker on the same
+  excerpts in the same run (``beat_tracker.madmom_beats``, scored the same way), and the paired
+  intervals of CV-chosen - madmom and shipped - madmom at lead 0 (madmom acts on a beat when it
+  detects it, as ours does at lead 0).
 
 The fold networks' activations (and the streamed feature frames the tracker also reads) are
 computed once per excerpt and cached under ``cache_dir("filter_cv")`` (``~/.cache/mdot-live``),
@@ -47,7 +51,7 @@ keyed by the audio's and the networks' SHA-1, so each setting re-runs only the f
 
 Usage::
 
-    python benchmarks/filter_cv.py [--out FILE.json] [--lead N] [--jobs J] [--limit N]
+    python benchmarks/filter_cv.py [--out FILE.json] [--lead N] [--jobs J] [--limit N] [--madmom]
 
 ``--lead 0`` skips the announced-ahead half; ``--jobs`` (default 2) runs the filter in that many
 processes; ``--limit N`` keeps the first N excerpts of each fold (a smoke test, not a result).
@@ -77,7 +81,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.beat_tracker import activations, paired_interval, score_events, stream_frames, track
+from benchmarks.beat_tracker import activations, madmom_beats, paired_interval, score_events, stream_frames, track
 from mdot_live.audio.features import FeatureConfig, load_audio
 from mdot_live.beats.activation import (
     N_SHIPPED_NETS,
@@ -209,6 +213,26 @@ def analyse(settings: list[dict], F: np.ndarray, folds: np.ndarray) -> dict:
             "per_excerpt_cv": cv.tolist(), "per_excerpt_shipped": F[shipped].tolist()}
 
 
+def madmom_f(listed: list[tuple], clips: list[dict]) -> np.ndarray:
+    """madmom online's F on each excerpt (scored as ours), in the order of ``clips``."""
+    from mdot_live.beats.madmom import import_madmom
+
+    import_madmom()                           # a clear error when madmom is not installed
+    out = []
+    for (name, audio, _beats, _fold), c in zip(listed, clips):
+        out.append(float(score_events(c["ref"], madmom_beats(load_audio(audio, sr=44100)))["F"]))
+    return np.array(out)
+
+
+def against_madmom(result: dict, madmom: np.ndarray) -> dict:
+    """CV-chosen and shipped against madmom on the same excerpts (paired bootstrap 95 %)."""
+    out = {"F_madmom": float(madmom.mean())}
+    for name, key in (("cv", "per_excerpt_cv"), ("shipped", "per_excerpt_shipped")):
+        d, lo, hi = paired_interval(np.asarray(result[key]), madmom)
+        out[f"{name}_minus_madmom"], out[f"{name}_minus_madmom_ci95"] = d, [lo, hi]
+    return out
+
+
 def print_tables(results: dict) -> None:
     leads = list(results)
     print("\n| settings | " + " | ".join(f"F, lead {lead}" for lead in leads) + " |")
@@ -231,6 +255,12 @@ def print_tables(results: dict) -> None:
             print(f"| {lead} | {p['scored_fold']} | {short(p['chosen'])} | {p['F_choosing_fold_chosen']:.3f} / "
                   f"{p['F_choosing_fold_shipped']:.3f} ({p['shipped_rank_on_choosing_fold']}) | "
                   f"{p['F_scored_fold_chosen']:.3f} / {p['F_scored_fold_shipped']:.3f} |")
+    mm = results[0].get("madmom")
+    if mm is not None:
+        print(f"\nmadmom online, same excerpts: F {mm['F_madmom']:.3f}; against it at lead 0, paired bootstrap 95 %: "
+              f"CV-chosen {mm['cv_minus_madmom']:+.3f} ({mm['cv_minus_madmom_ci95'][0]:+.3f} .. "
+              f"{mm['cv_minus_madmom_ci95'][1]:+.3f}), shipped {mm['shipped_minus_madmom']:+.3f} "
+              f"({mm['shipped_minus_madmom_ci95'][0]:+.3f} .. {mm['shipped_minus_madmom_ci95'][1]:+.3f})")
     for lead, r in results.items():
         print(f"\nlead {lead}: in-sample best on all 40: {short(r['in_sample_best'])}; CV-chosen better than "
               f"shipped by > 0.05 on {r['better_by_0.05']} excerpts, worse by > 0.05 on {r['worse_by_0.05']}")
@@ -248,6 +278,7 @@ def main(argv: list[str] | None = None) -> int:
                              "the live path's; 0: not)")
     parser.add_argument("--jobs", type=int, default=2, help="filter processes (default 2)")
     parser.add_argument("--limit", type=int, default=None, help="first N excerpts of each fold (smoke test)")
+    parser.add_argument("--madmom", action="store_true", help="madmom online on the same excerpts, same run")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
     t_start = time.time()
@@ -296,6 +327,10 @@ def main(argv: list[str] | None = None) -> int:
             pool.join()
 
     results = {lead: analyse(settings, F[lead], folds) for lead in leads}
+    if args.madmom:
+        t_mm = time.time()
+        results[0]["madmom"] = against_madmom(results[0], madmom_f(listed, clips))
+        print(f"madmom online on {len(clips)} excerpts ({time.time() - t_mm:.0f} s)", flush=True)
     print_tables(results)
     wall = time.time() - t_start
     print(f"\n{len(clips)} excerpts, {sum(len(c['frames']) for c in clips) / config.fps:.0f} s of audio; "
