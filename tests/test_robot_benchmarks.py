@@ -38,7 +38,8 @@ def _report(mode, set_, seconds, falls, steps=None, thigh=10.0, **kw):
          "max_tilt_deg": kw.get("tilt", 5.0), "tracking_rms_deg": kw.get("rms", 1.0),
          "limit_violations": kw.get("lim", 0), "velocity_violations": kw.get("vel", 0),
          "bus_errors": kw.get("bus", 0),
-         "direction_error_deg": {"upper_arm": 1.0, "forearm": 2.0, "thigh": thigh, "shank": 2 * thigh}}
+         "direction_error_deg": {"upper_arm": 1.0, "forearm": 2.0, "thigh": thigh, "shank": 2 * thigh},
+         "leg_error_seen_deg": {"thigh": thigh / 2, "shank": thigh}, "leg_floor_upright_deg": {"thigh": 7.0, "shank": 8.0}}
     if steps is not None:
         hits, ref, est = steps
         p, rc = (hits / est if est else 0.0), (hits / ref if ref else 0.0)
@@ -64,6 +65,8 @@ def test_summary_pools_steps_and_adds_totals():
     assert d["max_tilt_deg"] == 50.0
     assert d["direction_error_deg"]["thigh"] == pytest.approx((10 * 60 + 40 * 120) / 180)   # time-weighted
     assert d["direction_error_deg"]["shank"] == pytest.approx(2 * (10 * 60 + 40 * 120) / 180)
+    assert d["leg_error_seen_deg"]["thigh"] == pytest.approx((5 * 60 + 20 * 120) / 180)
+    assert d["leg_floor_upright_deg"] == pytest.approx({"thigh": 7.0, "shank": 8.0})
     st = d["steps"]                       # pooled: 10 hits of 14 human and 13 robot lift-offs
     assert (st["hits"], st["reference"], st["estimate"]) == (10, 14, 13)
     assert st["precision"] == pytest.approx(10 / 13) and st["recall"] == pytest.approx(10 / 14)
@@ -77,6 +80,7 @@ def test_summary_pools_steps_and_adds_totals():
     assert s["stable"]["all"]["steps"] is None                   # no step report outside dance mode
     table = robot_dataset.markdown_table(s)
     assert table.count("\n") == 2 + 3 + 2 - 1 and "| dance | **all** | 3 | 3.5 | 3 (0.86) | 2 |" in table
+    assert "| 30.0 / 60.0 | 15.0 / 30.0 | 7.0 / 8.0 |" in table.splitlines()[2]       # pelvis frame, as seen, the upright floor
 
 
 def test_push_window_slices_the_dance():
