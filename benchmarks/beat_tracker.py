@@ -258,10 +258,10 @@ def gtzan(args: argparse.Namespace, config: FeatureConfig, block_frames: int) ->
         return False
     paths = sorted((root / "gtzan_dev").glob("*.flac"))[: args.limit]
     folds = fold_of(paths)
-    from training.train_beat_net import fold_net_name
+    from training.train_beat_net import fold_net_paths
 
     nets = [(t, s) for t in args.tags for s in args.seeds]
-    ens = {f: BeatActivationEnsemble.load([args.fold_dir / fold_net_name(f, s, t) for t, s in nets])
+    ens = {f: BeatActivationEnsemble.load(fold_net_paths(f, tags=args.tags, seeds=args.seeds, folder=args.fold_dir))
            for f in sorted(set(folds.values()))}
     default: dict = {}
     K = len(nets)

@@ -84,14 +84,12 @@ if str(ROOT) not in sys.path:
 from benchmarks.beat_tracker import activations, madmom_beats, paired_interval, score_events, stream_frames, track
 from mdot_live.audio.features import FeatureConfig, load_audio
 from mdot_live.beats.activation import (
-    N_SHIPPED_NETS,
-    SHIPPED_TAGS,
     BeatActivationEnsemble,
 )
 from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset
 from training.folds import file_sha1, gtzan_clips
-from training.train_beat_net import FOLD_NET_DIR, fold_net_name
+from training.train_beat_net import fold_net_paths
 
 #: The grid (written down before the first run; see the module docstring). Shipped defaults: the middle values.
 GRID = {
@@ -123,10 +121,6 @@ def choose(settings: list[dict], mean_f: np.ndarray) -> int:
 
 
 # -- activations, cached once per excerpt ------------------------------------------------------------
-
-
-def fold_net_paths(fold: int) -> list[Path]:
-    return [FOLD_NET_DIR / fold_net_name(fold, s, t) for t in SHIPPED_TAGS for s in range(N_SHIPPED_NETS)]
 
 
 def cached_clip(name: str, audio: Path, beats: Path, fold: int, config: FeatureConfig,

@@ -36,11 +36,11 @@ if str(ROOT) not in sys.path:
 from benchmarks.beat_tracker import (activations, dance_items, fold_of, paired_difference,  # noqa: E402
                                      score_events, stream_frames, summarise, track)
 from mdot_live.audio.features import FeatureConfig, load_audio  # noqa: E402
-from mdot_live.beats.activation import N_SHIPPED_NETS, SHIPPED_TAGS, BeatActivationEnsemble  # noqa: E402
+from mdot_live.beats.activation import SHIPPED_TAGS, BeatActivationEnsemble  # noqa: E402
 from mdot_live.core.paths import shared_beat_dataset, shared_dance_dataset  # noqa: E402
 from mdot_live.live.performance import PerformanceConfig  # noqa: E402
 from mdot_live.live.timing import lead_frames  # noqa: E402
-from training.train_beat_net import dance_songs, fold_net_name  # noqa: E402
+from training.train_beat_net import dance_songs, fold_net_paths  # noqa: E402
 
 BLOCK = 1024
 
@@ -79,8 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     conds = dict(c.split("=", 1) for c in a.conditions)
     first = next(iter(conds))
-    nets = [(t, s) for t in a.tags for s in range(N_SHIPPED_NETS)]
-    ens = {n: {f: BeatActivationEnsemble.load([Path(d) / fold_net_name(f, s, t) for t, s in nets]) for f in (0, 1)}
+    ens = {n: {f: BeatActivationEnsemble.load(fold_net_paths(f, tags=a.tags, folder=d)) for f in (0, 1)}
            for n, d in conds.items()}
     if not a.no_gtzan:
         t0 = time.time()
@@ -102,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.time()
         items, dance = dance_items(config), shared_dance_dataset()
         songs = [n for n, _, held in dance_songs(dance) if held][: a.dance]
-        both = {n: BeatActivationEnsemble.load([Path(d) / fold_net_name(f, s, t) for f in (0, 1) for t, s in nets])
+        both = {n: BeatActivationEnsemble.load([p for f in (0, 1) for p in fold_net_paths(f, tags=a.tags, folder=d)])
                 for n, d in conds.items()}
         rows, cpu, audio_s = {}, {}, 0.0
         for song in songs:

@@ -71,13 +71,13 @@ def gtzan(args) -> None:
     root_dir = str(Path(__file__).resolve().parents[1])
     if root_dir not in sys.path:  # training/ is not an installed package
         sys.path.insert(0, root_dir)
-    from mdot_live.beats.activation import SHIPPED_TAGS, BeatActivationEnsemble
+    from mdot_live.beats.activation import BeatActivationEnsemble
     from mdot_live.audio.features import FeatureConfig, load_audio
     from mdot_live.beats.offline import offline_beats
     from mdot_live.core.paths import shared_beat_dataset
     from mdot_live.live.performance import PerformanceConfig
     from training.folds import gtzan_clips
-    from training.train_beat_net import FOLD_NET_DIR, fold_net_name
+    from training.train_beat_net import fold_net_paths
 
     torch.set_num_threads(1)
     root = shared_beat_dataset()
@@ -85,7 +85,7 @@ def gtzan(args) -> None:
         raise SystemExit("beat dataset not found (../shared/beat_dataset/gtzan_dev)")
     clips = gtzan_clips(root / "gtzan_dev")[: args.max_songs]
     fc = FeatureConfig()
-    ens = {f: BeatActivationEnsemble.load([FOLD_NET_DIR / fold_net_name(f, s, t) for t in SHIPPED_TAGS for s in range(4)])
+    ens = {f: BeatActivationEnsemble.load(fold_net_paths(f))
            for f in sorted({c[3] for c in clips})}
     lead = PerformanceConfig().lead_s
     ours, lib = [], []

@@ -385,6 +385,18 @@ FOLD_NET_DIR = ROOT / "benchmarks" / "beat_nets"
 read them; the wheel ships just the all-data networks of ``mdot_live/assets``."""
 
 
+def fold_net_paths(fold: int, *, tags=None, seeds=None, folder: Path | None = None) -> list[Path]:
+    """The fold networks trained without GTZAN fold ``fold``: each recipe of ``tags`` (default the
+    shipped ones) with each of ``seeds`` (default the shipped count), in ``folder`` (default
+    :data:`FOLD_NET_DIR`); recipe by recipe, as the shipped ensemble is ordered."""
+    from mdot_live.beats.activation import N_SHIPPED_NETS, SHIPPED_TAGS
+
+    tags = SHIPPED_TAGS if tags is None else tags
+    seeds = range(N_SHIPPED_NETS) if seeds is None else seeds
+    folder = FOLD_NET_DIR if folder is None else Path(folder)
+    return [folder / fold_net_name(fold, s, t) for t in tags for s in seeds]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--prepare-only", action="store_true")
