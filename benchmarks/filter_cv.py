@@ -83,9 +83,7 @@ if str(ROOT) not in sys.path:
 
 from benchmarks.beat_tracker import activations, madmom_beats, paired_interval, score_events, stream_frames, track
 from mdot_live.audio.features import FeatureConfig, load_audio
-from mdot_live.beats.activation import (
-    BeatActivationEnsemble,
-)
+from mdot_live.beats.activation import BeatActivationEnsemble
 from mdot_live.beats.tracker import OnlineBeatTracker
 from mdot_live.core.paths import cache_dir, shared_beat_dataset
 from training.folds import file_sha1, gtzan_clips
