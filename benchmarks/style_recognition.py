@@ -33,10 +33,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import training.style_data as sd
 import training.train_style as ts
 from mdot_live.audio.features import FeatureConfig
 
-STYLES = ts.STYLES
+STYLES = sd.STYLES
 
 
 def sign_test(b: int, c: int) -> float:
@@ -55,9 +56,9 @@ def scores(truth: list[str], said: list[str | None]) -> dict:
             conf[t][s] += 1
     present = [st for st in STYLES if st in truth]
     recall = {st: (conf[st][st], truth.count(st)) for st in present}
-    meter = [s is not None and ts.METER[s] == ts.METER[t] for t, s in zip(truth, said)]
-    m3 = [m for m, t in zip(meter, truth) if ts.METER[t] == 3]
-    m4 = [m for m, t in zip(meter, truth) if ts.METER[t] == 4]
+    meter = [s is not None and sd.METER[s] == sd.METER[t] for t, s in zip(truth, said)]
+    m3 = [m for m, t in zip(meter, truth) if sd.METER[t] == 3]
+    m4 = [m for m, t in zip(meter, truth) if sd.METER[t] == 4]
     return {"right": [s == t for t, s in zip(truth, said)], "recall": recall,
             "balanced": float(np.mean([a / n for a, n in recall.values()])), "confusion": conf,
             "meter": meter, "meter_balanced": 0.5 * (np.mean(m3) + np.mean(m4)), "m3": (sum(m3), len(m3)),
@@ -93,18 +94,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fallback", choices=("best", "rule"), default="best", help="the recognisers' fallback when unsure")
     ap.add_argument("--augment", type=int, default=0, metavar="K", help="(e): K augmented copies of every song")
-    ap.add_argument("--windows", type=int, default=ts.N_WINDOWS, metavar="N", help="(e): N training windows per song")
+    ap.add_argument("--windows", type=int, default=sd.N_WINDOWS, metavar="N", help="(e): N training windows per song")
     args = ap.parse_args(argv)
     ts.RECOGNISER_SETTINGS["fallback"] = args.fallback
     config = FeatureConfig()
     meter = ts.gtzan_meter_score(config)
-    songs = ts.load_songs(config)
-    examples = ts.build_examples(songs, config)
+    songs = sd.load_songs(config)
+    examples = sd.build_examples(songs, config)
     new = ts.cross_validate(songs, examples, config, verbose=False, meter=meter)
     old = ts.cross_validate(songs, examples, config, verbose=False, kind="lda8")
     more, more_name = None, f"more data (--augment {args.augment} --windows {args.windows})"
-    if args.augment or args.windows != ts.N_WINDOWS:
-        more_examples = ts.build_examples(songs, config, n_augment=args.augment, n_windows=args.windows)
+    if args.augment or args.windows != sd.N_WINDOWS:
+        more_examples = sd.build_examples(songs, config, n_augment=args.augment, n_windows=args.windows)
         print(f"{more_name}: {sum(len(e) for e in more_examples.values())} training windows "
               f"(the shipped recogniser's: {sum(len(e) for e in examples.values())})")
         more = ts.cross_validate(songs, more_examples, config, verbose=False, meter=meter)

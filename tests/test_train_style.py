@@ -7,6 +7,7 @@ import pytest
 
 from mdot_live.beats.meter import METER_FEATURES
 from mdot_live.beats.style_recogniser import FEATURES
+from training import style_data as sd
 from training import train_style as ts
 
 
@@ -17,7 +18,7 @@ def test_meter_versions_cut_one_beat_a_bar_and_splice_the_control():
     y = np.zeros(int(17 * sr), dtype=np.float32)
     for k, b in enumerate(t):
         y[int(b * sr)] = 1.0 + (k % 4 == 0)  # a click on each beat, louder on the downbeat
-    v = ts.meter_versions(y, sr, beats, cut_beat=3)
+    v = sd.meter_versions(y, sr, beats, cut_beat=3)
     assert len(v["cut3"]) == pytest.approx(len(y) - 8 * period * sr, abs=8 * 10 + 2)  # one beat a bar (less fades)
     clicks = np.flatnonzero(v["cut3"] > 0.5)
     gaps = np.diff(clicks) / sr
@@ -66,16 +67,16 @@ def test_a_songs_augmented_copies_never_train_a_fold_that_scores_it(tmp_path):
     from mdot_live.core.errors import DataError
 
     examples = _filed(tmp_path)
-    ts.check_split(examples, ["A"], ["B", "C"])  # each copy filed under its own song: fine
+    sd.check_split(examples, ["A"], ["B", "C"])  # each copy filed under its own song: fine
     examples["B"].append(examples["A"][-1])  # a copy of A filed under B ...
     with pytest.raises(DataError, match=r"A\.mp3@fx1.*folds 0 and 1|folds 0 and 1.*A\.mp3@fx1"):
-        ts.check_split(examples, ["A"], ["B", "C"])  # ... the outer fold scoring A refuses it
+        sd.check_split(examples, ["A"], ["B", "C"])  # ... the outer fold scoring A refuses it
     styles = {"A": "waltz", "B": "rumba", "C": "waltz"}
     with pytest.raises(DataError, match="folds 0 and 1"):
         ts.choose_meter_first(examples, styles, ["A", "B", "C"], meter=None)  # so does the inner CV
     with pytest.raises(DataError, match="folds 0 and 1"):
         ts.choose_hyper(examples, styles, ["A", "B", "C"])
-    songs = [ts.Song(n, styles[n], tmp_path / f"{n}.mp3", 0.0, 60.0) for n in "ABC"]
+    songs = [sd.Song(n, styles[n], tmp_path / f"{n}.mp3", 0.0, 60.0) for n in "ABC"]
     with pytest.raises(DataError, match="folds 0 and 1"):
         ts.cross_validate(songs, examples, config=None, verbose=False, meter=None)
 
@@ -89,14 +90,14 @@ def test_augmented_examples_are_filed_under_their_song_and_fixed_by_the_seed(tmp
     config = FeatureConfig()
     music = synth_music(bpm=104.0, meter=4, duration_s=9.0, sr=config.sr, seed=3)
     sf.write(tmp_path / "song.wav", music.y, config.sr)
-    song = ts.Song("DANCE_R_99", "rumba", tmp_path / "song.wav", 0.0, 9.0)
-    song.frames = ts.cached_frames(song.audio, 0.0, ts._loaded_s(song), config)
-    first = ts.build_examples([song], config, n_augment=2)[song.name]
+    song = sd.Song("DANCE_R_99", "rumba", tmp_path / "song.wav", 0.0, 9.0)
+    song.frames = sd.cached_frames(song.audio, 0.0, sd.loaded_s(song), config)
+    first = sd.build_examples([song], config, n_augment=2)[song.name]
     assert [ex["item"] for ex in first] == [str(song.audio), f"{song.audio}@fx0", f"{song.audio}@fx1"]
     monkeypatch.setenv("MDOT_CACHE", str(tmp_path / "fresh_cache"))  # recomputed, not read back
-    again = ts.build_examples([song], config, n_augment=2)[song.name]
+    again = sd.build_examples([song], config, n_augment=2)[song.name]
     for a, b in zip(first, again):
         assert np.array_equal(a["x"], b["x"])  # bit for bit
     x = [ex["x"] for ex in first]
     assert not np.array_equal(x[0], x[1]) and not np.array_equal(x[1], x[2])  # the copies are new examples
-    assert np.array_equal(ts.copy_frames(song, config, 1), ts.copy_frames(song, config, 1))
+    assert np.array_equal(sd.copy_frames(song, config, 1), sd.copy_frames(song, config, 1))
