@@ -8,8 +8,10 @@ Per control tick (:meth:`DanceController.step`):
    place) when the other foot stands, the last touchdown is at least ``double_support_s`` ago
    and there is time to move the weight first: the robot's lift-off is at least ``shift_s``
    after the tick that first sees it, so on a short look-ahead the robot lifts a little late
-   rather than falling. The swing lasts as the human's (``min_swing_s``..``max_swing_s``); the
-   foot lands near where it lifted (stepping in place), displaced by the human's own foot
+   rather than falling. The swing lasts as the human's (``min_swing_s``..``max_swing_s``); a
+   touchdown the dance shows only once the robot's foot is in the air may come earlier than
+   planned, never later (the centre of mass is already on its way to the planned touchdown: a
+   later one left it beside the stance foot with no time to stop it); the foot lands near where it lifted (stepping in place), displaced by the human's own foot
    placement relative to the pelvis, scaled by the leg-length ratio and bounded
    (``max_step_m``), never toward the other foot.
 2. **Balance.** The step plan gives a support polygon for each coming tick (both soles in double
@@ -260,6 +262,8 @@ class DanceController:
                 later = [o.lift_k for o in self.steps if o is not st and o.lift_k > st.lift_k]
                 if later:                                   # never both feet up
                     hi = min(hi, min(later) - int(round(s.double_support_s * self.rate_hz)))
+                if self.k >= st.lift_k:                     # in the air: the CoM is on its way to the
+                    hi = min(hi, st.land_k)                 # planned touchdown, so never later than it
                 st.land_k = max(self.k + 1, min(max(onset, lo), hi))
                 self._move_landing(st, self._landing(foot, st.land_k))
                 st.land_known = True

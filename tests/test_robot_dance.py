@@ -182,6 +182,30 @@ def test_a_touchdown_replanned_mid_swing_does_not_make_the_foot_jump():
     assert (feet[:, :, 2].max(axis=0) - feet[0, :, 2] > 0.014).all()     # both feet were lifted
 
 
+def test_a_touchdown_seen_mid_swing_comes_earlier_never_later():
+    # Once the foot is in the air the centre of mass is on its way to the planned touchdown: a
+    # later one (a long human swing seen late) left it beside the stance foot, and the robot
+    # tipped over the foot it then landed on (DANCE_R_2, DANCE_W_3). Before the lift-off a later
+    # touchdown is still taken.
+    from robot.dance import DanceController, RobotStep
+    from robot.profile import load_profile
+
+    dc = DanceController(load_profile("op3"), 50.0, 0.5)
+    dc.k = 20
+    dc._rel = {20: dc._human_rest_rel.copy()}
+    late_air, early_air = RobotStep(0, 15, 30, np.zeros(3), np.zeros(3)), RobotStep(1, 14, 29, np.zeros(3), np.zeros(3))
+    dc.steps = [late_air]
+    dc._plan_land(0, 40)
+    assert late_air.land_k == 30 and late_air.land_known          # kept, not moved to 40
+    dc.steps = [early_air]
+    dc._plan_land(1, 25)
+    assert early_air.land_k == 25                                   # earlier is taken
+    waiting = RobotStep(0, 30, 45, np.zeros(3), np.zeros(3))
+    dc.steps = [waiting]
+    dc._plan_land(0, 52)
+    assert waiting.land_k == 52                                     # not lifted yet: later is taken
+
+
 def test_a_new_landing_place_keeps_the_swing_foot_where_it_is():
     from robot.dance import DanceController, RobotStep
     from robot.profile import load_profile
