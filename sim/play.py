@@ -5,7 +5,8 @@
 resamples it to the control rate (slerp), streams it through :class:`sim.sink.SimSink` and
 returns the report: ``falls``, ``seconds``, ``tracking_rms_deg``, ``limit_violations``,
 ``velocity_violations``, ``self_collisions``, ``bus_errors`` (plus per-minute rates, the
-colliding link pairs, and the human-robot direction errors). :func:`synthetic_dance` builds
+colliding link pairs, the human-robot direction errors, the legs' as seen and the floor an upright
+torso puts under the first: :func:`robot.retarget.leg_errors_seen_deg`). :func:`synthetic_dance` builds
 test dances (arm waves, knee bends, torso sway) from known rotations.
 """
 
