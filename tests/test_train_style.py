@@ -43,9 +43,9 @@ def test_meter_stage_weights_reproduce_the_two_class_lda():
     w, b = ts.fit_meter_stage(X, y, song, meter=meter, cols=cols, shrink=0.3)
     D = np.stack([((X[:, mi] - meter.mean) / meter.scale) @ meter.coef + meter.intercept,
                   X[:, FEATURES.index(ts.FOLDED)]], axis=1)
-    v, b0, m, sd = ts._lda2(D, y == "waltz", song, 0.3)
+    v, b0, m, spread = ts._lda2(D, y == "waltz", song, 0.3)
     z = (X - X.mean(0)) / (X.std(0) + 1e-6)
-    assert z @ w + b == pytest.approx(((D - m) / sd) @ v + b0)
+    assert z @ w + b == pytest.approx(((D - m) / spread) @ v + b0)
     assert np.mean((z @ w + b > 0) == (y == "waltz")) > 0.5
 
 
