@@ -211,7 +211,7 @@ def madmom_f(listed: list[tuple], clips: list[dict]) -> np.ndarray:
 
     import_madmom()                           # a clear error when madmom is not installed
     out = []
-    for (name, audio, _beats, _fold), c in zip(listed, clips):
+    for (_name, audio, _beats, _fold), c in zip(listed, clips):
         out.append(float(score_events(c["ref"], madmom_beats(load_audio(audio, sr=44100)))["F"]))
     return np.array(out)
 

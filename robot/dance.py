@@ -46,7 +46,7 @@ import numpy as np
 
 from mdot_live.core.skeleton import JOINT_INDEX, forward_kinematics
 from robot.balance import ComPlanner
-from robot.kinematics import RobotKinematics, bounded_follow, convex_hull_2d, rot_x, rot_y, rot_z
+from robot.kinematics import RobotKinematics, bounded_follow, convex_hull_2d, heading_rad, rot_x, rot_y, rot_z
 from robot.profile import RobotProfile
 from robot.steps import StepDetector, StepThresholds
 from robot.whole_body import FEET, WholeBody
@@ -131,11 +131,6 @@ class DanceStatus:
 def _min_jerk(u: float) -> float:
     """Minimum-jerk blend 0 -> 1 over ``u`` in [0, 1] (zero speed and acceleration at both ends)."""
     return u * u * u * (10 - 15 * u + 6 * u * u)
-
-
-def _heading(pelvis_rot_robot: np.ndarray) -> float:
-    fwd = pelvis_rot_robot @ np.array([1.0, 0.0, 0.0])
-    return math.atan2(fwd[1], fwd[0])
 
 
 class DanceController:
@@ -224,7 +219,7 @@ class DanceController:
             # no dancer moves like this: no steps on it (the body still follows, within its bounds)
             self._implausible_until = index + int(round(self.s.guard_calm_s * self.rate_hz))
         rp = pos @ C.T
-        h = rot_z(_heading(C @ glob[J["pelvis"]] @ C.T))
+        h = rot_z(heading_rad(C @ glob[J["pelvis"]] @ C.T))
         self._rel[index] = np.array([h.T @ (rp[J[n]] - rp[J["pelvis"]]) for n in HUMAN_FEET])
         self._torso_rel[index] = h.T @ (C @ glob[J["spine3"]] @ C.T)
         for foot, ago in self.detector.changes:
@@ -419,7 +414,7 @@ class DanceController:
         up = rel @ np.array([0.0, 0.0, 1.0])
         lean = float(np.clip(math.atan2(up[0], up[2]), -self.s.max_lean_rad, self.s.max_lean_rad))
         roll = float(np.clip(math.atan2(-up[1], up[2]), -self.s.max_lean_rad, self.s.max_lean_rad))
-        turn = float(np.clip(_heading(rel), -self.s.max_turn_rad, self.s.max_turn_rad))
+        turn = float(np.clip(heading_rad(rel), -self.s.max_turn_rad, self.s.max_turn_rad))
         return np.array([turn, lean, roll])
 
     def _tilt_error(self, imu) -> tuple[float, float]:

@@ -34,6 +34,12 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
+def heading_rad(rot: np.ndarray) -> float:
+    """The heading (yaw, rad) of a body orientation (z up): where its x axis points on the floor."""
+    fwd = rot @ np.array([1.0, 0.0, 0.0])
+    return math.atan2(fwd[1], fwd[0])
+
+
 def axis_rotation(axis: np.ndarray, a: float) -> np.ndarray:
     """Rotation by ``a`` rad about unit ``axis`` (Rodrigues)."""
     x, y, z = axis

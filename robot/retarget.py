@@ -31,8 +31,8 @@ import numpy as np
 
 from mdot_live.core import rotations as R
 from mdot_live.core.skeleton import JOINT_INDEX, forward_kinematics, rest_offsets
-from robot.kinematics import (RobotKinematics, bounded_follow, convex_hull_2d, inside_margin_m, leg_ik, rot_x, rot_y,
-                              rot_z)
+from robot.kinematics import (RobotKinematics, bounded_follow, convex_hull_2d, heading_rad, inside_margin_m, leg_ik,
+                              rot_x, rot_y, rot_z)
 from robot.profile import RobotProfile
 
 MODES = ("dance", "stable", "upper", "full")
@@ -155,7 +155,7 @@ class Retargeter:
         return np.einsum("ij,kj->ki", C, pos), np.einsum("ij,kjl,ml->kim", C, glob, C)
 
     def _heading(self, g: np.ndarray) -> np.ndarray:
-        return _heading_frame(g[J["pelvis"]])
+        return rot_z(heading_rad(g[J["pelvis"]]))
 
     def human_angles(self, rotations: np.ndarray) -> dict[str, float]:
         """Unfiltered, unclamped joint angles (rad) for one SMPL pose ``(24, 3, 3)``."""
@@ -373,12 +373,6 @@ def direction_errors_deg(retargeter: Retargeter, rotations: np.ndarray, angles_r
     return {k: float(np.mean(v)) for k, v in out.items()}
 
 
-def _heading_frame(rot: np.ndarray) -> np.ndarray:
-    """The yaw-only frame of a body orientation (z up, x along its forward axis on the floor)."""
-    fwd = rot @ np.array([1.0, 0.0, 0.0])
-    return rot_z(math.atan2(fwd[1], fwd[0]))
-
-
 def leg_errors_seen_deg(retargeter: Retargeter, rotations: np.ndarray, angles_rad: np.ndarray,
                         torso_rot: np.ndarray) -> dict[str, float]:
     """Thigh and shank direction errors (deg) as an onlooker sees them, and the floor under
@@ -397,7 +391,7 @@ def leg_errors_seen_deg(retargeter: Retargeter, rotations: np.ndarray, angles_ra
     frames = retargeter.kin.forward(dict(zip(retargeter.profile.joint_names, map(float, angles_rad))))
     torso_rot = np.asarray(torso_rot, float)
     pelvis = g[J["pelvis"]]
-    human_h, robot_h = _heading_frame(pelvis), _heading_frame(torso_rot)
+    human_h, robot_h = rot_z(heading_rad(pelvis)), rot_z(heading_rad(torso_rot))
     out: dict[str, list[float]] = {"thigh": [], "shank": [], "upright_thigh": [], "upright_shank": []}
 
     def angle(a: np.ndarray, b: np.ndarray) -> float:
